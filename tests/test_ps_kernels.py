@@ -235,3 +235,27 @@ def test_robust_kernel_normal_equations(k):
     ref = np.concatenate([outer.T @ w, d.T @ (w * g)])
     scale = np.abs(ref).max(axis=1, keepdims=True)
     assert (np.abs(acc[:9, :n] - ref) <= 1e-13 * scale).all()
+
+
+@pytest.mark.parametrize("k", [3, 4, 5, 6, 7, 8, 11])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_robust_kernel_column_fit_is_the_block_fit(k, dtype):
+    """The scalar one-pixel fit of the robust kernel's sparse refits gives the block fit's
+    result to the last bit (same operations in the same order), and the same verdict
+    on a singular system (two lights only: NaN, not solvable)."""
+    rng = np.random.default_rng(k)
+    n = 40
+    d = ring(k, 40.0).astype(dtype)
+    outer = np.stack(
+        [d[:, i] * d[:, j] for i, j in [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]], 1
+    )
+    g = rng.uniform(0, 1, (k, n)).astype(dtype)
+    w = rng.uniform(0, 1, (k, n)).astype(dtype)
+    w[2:, 0] = 0  # column 0: two lights, singular
+    G_block, ok_block = np.empty((3, n), dtype), np.empty(n, bool)
+    _ps_kernels._weighted_fit(g, w, n, d, outer, 1e-6, G_block, ok_block, np.empty((13, n), dtype))
+    G_col = np.empty((3, n), dtype)
+    ok_col = np.array([_ps_kernels._fit_column(g, w, p, d, outer, 1e-6, G_col) for p in range(n)])
+    np.testing.assert_array_equal(ok_col, ok_block)
+    assert not ok_col[0] and ok_col[1:].all()
+    np.testing.assert_array_equal(G_col, G_block)  # NaN where not solvable, on both

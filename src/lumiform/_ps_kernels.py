@@ -183,10 +183,23 @@ def least_squares_gray(intensities, operator, normals, albedo, residual, valid, 
 
 # --- robust: iteratively reweighted least squares with hard outlier rejection --------------------
 
-#: Pixels per block of the robust kernel (its (K, B) working arrays stay in cache).
+#: Pixels per block of the robust kernel: a block's rows (2 KB in float32) stay in L1 while
+#: a loop streams a few of them (measured: 256–2048 are slower on the reference machine).
 ROBUST_BLOCK = 512
-#: Blocks per parallel work item of the robust kernel (they share one working memory).
-_ROBUST_CHUNK = 4
+
+
+def robust_scratch(K, block, dtype, serial):
+    """Working memory of the robust kernel: one row per thread of each of its 3 buffers.
+
+    One row for :func:`robust_gray_serial` (`serial`), else one per thread of numba's
+    pool (:func:`numba.get_thread_id` numbers them 0 .. pool size − 1).
+    """
+    threads = 1 if serial else numba.config.NUMBA_NUM_THREADS
+    return (
+        np.empty((threads, (4 * K + 21) * block + _LANES), dtype),
+        np.empty((threads, (3 * K + 4) * block), np.bool_),
+        np.empty((threads, (K + 4) * block + 2 * K + 2), np.int32),
+    )
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -325,6 +338,75 @@ def _weighted_fit(g, w, n, dirs, outer, min_condition_sq, G, ok, acc):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _fit_column(g, w, p, dirs, outer, min_condition_sq, G):
+    """:func:`_weighted_fit` of the single column `p` of `g`, `w` (K, n) into ``G[:, p]``.
+
+    Scalar, in the same order of operations as :func:`_normal_equations` and
+    :func:`_weighted_fit` (so the same result to the last bit); returns whether the
+    weighted light matrix is well conditioned (else ``G[:, p]`` is NaN).
+    """
+    K = g.shape[0]
+    dtype = g.dtype
+    o, d = outer, dirs
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = dtype.type(0)
+    k = 0
+    while k + 4 <= K:  # four lights per step, as _lin4: (a·x + b·z) + (c·u + d·v)
+        i, j, u, v = k, k + 1, k + 2, k + 3
+        wi, wj, wu, wv = w[i, p], w[j, p], w[u, p], w[v, p]
+        ti, tj, tu, tv = wi * g[i, p], wj * g[j, p], wu * g[u, p], wv * g[v, p]
+        a00 += (o[i, 0] * wi + o[j, 0] * wj) + (o[u, 0] * wu + o[v, 0] * wv)
+        a01 += (o[i, 1] * wi + o[j, 1] * wj) + (o[u, 1] * wu + o[v, 1] * wv)
+        a02 += (o[i, 2] * wi + o[j, 2] * wj) + (o[u, 2] * wu + o[v, 2] * wv)
+        a11 += (o[i, 3] * wi + o[j, 3] * wj) + (o[u, 3] * wu + o[v, 3] * wv)
+        a12 += (o[i, 4] * wi + o[j, 4] * wj) + (o[u, 4] * wu + o[v, 4] * wv)
+        a22 += (o[i, 5] * wi + o[j, 5] * wj) + (o[u, 5] * wu + o[v, 5] * wv)
+        b0 += (d[i, 0] * ti + d[j, 0] * tj) + (d[u, 0] * tu + d[v, 0] * tv)
+        b1 += (d[i, 1] * ti + d[j, 1] * tj) + (d[u, 1] * tu + d[v, 1] * tv)
+        b2 += (d[i, 2] * ti + d[j, 2] * tj) + (d[u, 2] * tu + d[v, 2] * tv)
+        k += 4
+    if k + 2 <= K:  # then two, as _lin2
+        i, j = k, k + 1
+        wi, wj = w[i, p], w[j, p]
+        ti, tj = wi * g[i, p], wj * g[j, p]
+        a00 += o[i, 0] * wi + o[j, 0] * wj
+        a01 += o[i, 1] * wi + o[j, 1] * wj
+        a02 += o[i, 2] * wi + o[j, 2] * wj
+        a11 += o[i, 3] * wi + o[j, 3] * wj
+        a12 += o[i, 4] * wi + o[j, 4] * wj
+        a22 += o[i, 5] * wi + o[j, 5] * wj
+        b0 += d[i, 0] * ti + d[j, 0] * tj
+        b1 += d[i, 1] * ti + d[j, 1] * tj
+        b2 += d[i, 2] * ti + d[j, 2] * tj
+        k += 2
+    if k < K:  # then one, as _lin1
+        wi = w[k, p]
+        ti = wi * g[k, p]
+        a00 += o[k, 0] * wi
+        a01 += o[k, 1] * wi
+        a02 += o[k, 2] * wi
+        a11 += o[k, 3] * wi
+        a12 += o[k, 4] * wi
+        a22 += o[k, 5] * wi
+        b0 += d[k, 0] * ti
+        b1 += d[k, 1] * ti
+        b2 += d[k, 2] * ti
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    t = (a00 + a11 + a22) * dtype.type(1.0 / 3.0)
+    ok = (t > 0) & (det > dtype.type(min_condition_sq) * t * t * t)
+    inv = dtype.type(1.0) / det if ok else dtype.type(np.nan)
+    G[0, p] = (c00 * b0 + c01 * b1 + c02 * b2) * inv
+    G[1, p] = (c01 * b0 + c11 * b1 + c12 * b2) * inv
+    G[2, p] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
+    return ok
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _ranks(h, rank):
     """Stable rank of each of the K values of every pixel of `h` (K, n) into `rank`.
 
@@ -404,10 +486,11 @@ def _robust_block(
     dtype = intensities.dtype
     dark_fraction, trim_dark, trim_bright = params[0], params[1], params[2]
     min_to_trim, cutoff_sd, power, min_cond_sq = int(params[3]), params[4], params[5], params[6]
-    start = b * ROBUST_BLOCK
-    stop = min(start + ROBUST_BLOCK, N)
+    block = int(params[8])
+    start = b * block
+    stop = min(start + block, N)
     n = stop - start
-    # Working arrays carved from the chunk's buffers (no allocation per block); each is
+    # Working arrays carved from the thread's buffers (no allocation per block); each is
     # a C-contiguous (rows, n) reshape, so its rows have a known unit stride and the
     # loops over them vectorise. `g` is a contiguous copy of the block.
     o = 0
@@ -415,8 +498,6 @@ def _robust_block(
     w, o = _carve(fbuf, o, K, n)
     w_new, o = _carve(fbuf, o, K, n)
     pred, o = _carve(fbuf, o, K, n)
-    g_sub, o = _carve(fbuf, o, K, n)
-    w_sub, o = _carve(fbuf, o, K, n)
     acc, o = _carve(fbuf, o, 13, n)
     G, o = _carve(fbuf, o, 3, n)
     G_new, o = _carve(fbuf, o, 3, n)
@@ -433,22 +514,24 @@ def _robust_block(
     ok, ok_new, take, settled = flags[0], flags[1], flags[2], flags[3]
     o = 0
     rank, o = _carve(ibuf, o, K, n)
-    counts, o = _carve(ibuf, o, 3, n)
-    cnt, diff, idx = counts[0], counts[1], counts[2]
+    counts, o = _carve(ibuf, o, 4, n)
+    cnt, diff, idx, moved = counts[0], counts[1], counts[2], counts[3]
     lo_table = ibuf[o : o + K + 1]
     hi_table = ibuf[o + K + 1 : o + 2 * K + 2]
     settled[:] = False
-    g[:, :] = intensities[:, start:stop]
     zero = dtype.type(0)
     one = dtype.type(1.0)
     weighted = power != 0
     exponent = dtype.type(power)
     tol = dtype.type(params[7])
-    # NaN anywhere in the block: counted, the caller raises naming its position
-    # and the block maximum of each light (the "image dark everywhere" check)
+    # the block's copy; NaN anywhere in it is counted (the caller raises naming its
+    # position), and the block maximum of each light (the "image dark everywhere" check)
     bad = 0
     for k in range(K):
+        src = intensities[k, start:stop]
         gk = g[k]
+        for p in range(n):
+            gk[p] = src[p]
         for p in range(n):
             bad += gk[p] != gk[p]
         peaks[b, k] = _block_max(gk, lanes)
@@ -522,31 +605,55 @@ def _robust_block(
     # follow G: recomputed for the whole block after a dense refit, per pixel otherwise
     if scales.shape[0] > 0:
         _fit_state(G, dirs, rho, pred)
+    n_moved = n  # pixels whose fit changed in the last iteration (the start: all)
     for it in range(scales.shape[0]):
         cutoff = dtype.type(cutoff_sd * scales[it])
-        bound = acc[0]  # scratch: the inlier bound of each pixel
-        for p in range(n):
-            bound[p] = cutoff * rho[p]
-        # the inlier test, the inlier count and the change count in one loop per light
-        cnt[:] = 0
-        diff[:] = 0
-        for k in range(K):
-            gk, pk, uk, nk, ik = g[k], pred[k], use[k], new[k], inl[k]
-            for p in range(n):
-                inside = (abs(gk[p] - pk[p]) <= bound[p]) & (pk[p] > 0) & uk[p]
-                nk[p] = inside
-                cnt[p] += inside
-                diff[p] += inside != ik[p]
-        # refit only the pixels whose inlier set changed and, with shading weights, the
-        # ones not yet settled: gathered into the first m columns of the scratch arrays
+        # With 0/1 weights and the scale of the last iteration, a pixel's test can only
+        # come out differently if its fit moved in the last iteration: test only those
+        # (`moved`); the test of every other pixel would repeat its last result, which
+        # was either its inlier set or an unsolvable set that it did not take.
+        restricted = (not weighted) and it > 0 and scales[it] == scales[it - 1]
         m = 0
-        for p in range(n):
-            if diff[p] > 0 or (weighted and not settled[p]):
+        if restricted:
+            for i in range(n_moved):
+                p = moved[i]
+                bound_p = cutoff * rho[p]
+                c = 0
+                d = 0
+                for k in range(K):
+                    pk = pred[k, p]
+                    inside = (abs(g[k, p] - pk) <= bound_p) & (pk > 0) & use[k, p]
+                    new[k, p] = inside
+                    c += inside
+                    d += inside != inl[k, p]
+                cnt[p] = c
+                diff[p] = d
                 idx[m] = p
-                m += 1
+                m += d > 0
+        else:
+            bound = acc[0]  # scratch: the inlier bound of each pixel
+            for p in range(n):
+                bound[p] = cutoff * rho[p]
+            # the inlier test, the inlier count and the change count in one loop per light
+            cnt[:] = 0
+            diff[:] = 0
+            for k in range(K):
+                gk, pk, uk, nk, ik = g[k], pred[k], use[k], new[k], inl[k]
+                for p in range(n):
+                    inside = (abs(gk[p] - pk[p]) <= bound[p]) & (pk[p] > 0) & uk[p]
+                    nk[p] = inside
+                    cnt[p] += inside
+                    diff[p] += inside != ik[p]
+            # refit only the pixels whose inlier set changed and, with shading weights,
+            # the ones not yet settled: gathered into the first m columns of the scratch
+            # arrays (branchless: every index is written, the count advances when chosen)
+            for p in range(n):
+                idx[m] = p
+                m += (diff[p] > 0) | (weighted & (not settled[p]))
+        n_moved = 0
         if m == 0:
             continue
-        if 2 * m > n:
+        if 2 * m > n and not restricted:
             # most pixels: refit the whole block (vectorised), then keep the new fit where
             # it is solvable and the pixel was to be refitted
             # the new weights: 0/1, or (n·l)**power of the current fit for the inliers
@@ -582,7 +689,9 @@ def _robust_block(
             for p in range(n):
                 now = (diff[p] == 0) & (change[p] <= tol * size[p])
                 settled[p] = now if take[p] else settled[p]
+                moved[taken] = p
                 taken += take[p]
+            n_moved = taken
             if taken == n:
                 # every pixel takes its new fit (the usual case): swap the buffers
                 G, G_new = G_new, G
@@ -606,38 +715,35 @@ def _robust_block(
                         wk[p] = vk[p] if take[p] else wk[p]
             _fit_state(G, dirs, rho, pred)
             continue
-        # a few pixels: gather them, with their new weights, into the first m columns
-        for k in range(K):
-            gk, hk, vk, nk, pk = g[k], g_sub[k], w_sub[k], new[k], pred[k]
-            for i in range(m):
-                hk[i] = gk[idx[i]]
-            for i in range(m):
-                p = idx[i]
-                if not nk[p]:
-                    vk[i] = zero
-                elif power == 0:
-                    vk[i] = one
-                elif power == 2:
-                    shade = pk[p] / rho[p]
-                    vk[i] = shade * shade
-                else:
-                    vk[i] = (pk[p] / rho[p]) ** exponent
-        _weighted_fit(g_sub, w_sub, m, dirs, outer, min_cond_sq, G_new, ok_new, acc)
-        # a pixel whose new inlier set cannot be solved keeps its previous fit
+        # a few pixels: refitted one at a time (scalar code: the set-up of the vector
+        # loops would cost more than a few pixels' arithmetic), with the same arithmetic
         for i in range(m):
             p = idx[i]
-            if ok_new[i] & (cnt[p] >= 3):
+            for k in range(K):
+                if not new[k, p]:
+                    w_new[k, p] = zero
+                elif power == 0:
+                    w_new[k, p] = one
+                elif power == 2:
+                    shade = pred[k, p] / rho[p]
+                    w_new[k, p] = shade * shade
+                else:
+                    w_new[k, p] = (pred[k, p] / rho[p]) ** exponent
+            # a pixel whose new inlier set cannot be solved keeps its previous fit
+            if _fit_column(g, w_new, p, dirs, outer, min_cond_sq, G_new) & (cnt[p] >= 3):
+                moved[n_moved] = p
+                n_moved += 1
                 change = zero
                 size = zero
                 for j in range(3):
-                    change = max(change, abs(G_new[j, i] - G[j, p]))
-                    size = max(size, abs(G_new[j, i]))
-                    G[j, p] = G_new[j, i]
+                    change = max(change, abs(G_new[j, p] - G[j, p]))
+                    size = max(size, abs(G_new[j, p]))
+                    G[j, p] = G_new[j, p]
                 settled[p] = (diff[p] == 0) & (change <= tol * size)
                 ok[p] = True
                 for k in range(K):
                     inl[k, p] = new[k, p]
-                    w[k, p] = w_sub[k, i]
+                    w[k, p] = w_new[k, p]
                 r = np.sqrt(G[0, p] * G[0, p] + G[1, p] * G[1, p] + G[2, p] * G[2, p])
                 rho[p] = r if (r > 0) & ((r - r) == 0) else np.nan
                 for k in range(K):
@@ -648,11 +754,13 @@ def _robust_block(
         usable_out[:, start:stop] = use
         inlier_out[:, start:stop] = inl
         return
-    # 4. finish: normals, albedo and the RMS residual over the inliers (weight > 0)
+    # 4. finish: normals, albedo and the RMS residual over the inliers (weight > 0);
+    # `rho` and `pred` (ρ n·l) are those of the final fit
+    if scales.shape[0] == 0:
+        _fit_state(G, dirs, rho, pred)
     nan = dtype.type(np.nan)
-    _norm3(G, rho)
-    for p in range(n):  # albedo, NaN where not solvable
-        rho[p] = rho[p] if ok[p] & (rho[p] > 0) else nan
+    for p in range(n):  # albedo, NaN where not solvable (rho: NaN where not > 0)
+        rho[p] = rho[p] if ok[p] else nan
     for p in range(n):
         med[p] = one / rho[p]
     for j in range(3):
@@ -660,16 +768,13 @@ def _robust_block(
         for p in range(n):
             Gj[p] *= med[p]  # normals
     total = acc[0]
-    shade = acc[1]
     total[:] = 0
     cnt[:] = 0
     for k in range(K):
-        _dot3(dirs[k, 0], dirs[k, 1], dirs[k, 2], G, shade)
-        gk, wk = g[k], w[k]
+        gk, pk, wk = g[k], pred[k], w[k]
         for p in range(n):
-            shade[p] = gk[p] - shade[p] * rho[p]
-        for p in range(n):
-            total[p] += shade[p] * shade[p] if wk[p] > 0 else zero
+            r = gk[p] - pk[p]
+            total[p] += r * r if wk[p] > 0 else zero
         for p in range(n):
             cnt[p] += wk[p] > 0
     al = albedo[start:stop]
@@ -677,7 +782,7 @@ def _robust_block(
     for p in range(n):
         al[p] = rho[p]
     for p in range(n):
-        rs[p] = np.sqrt(total[p] / max(cnt[p], 1))
+        rs[p] = np.sqrt(total[p] / max(cnt[p], 1)) if ok[p] else nan
     flat = normals.reshape(-1)
     G0, G1, G2 = G[0], G[1], G[2]
     for p in range(n):
@@ -685,55 +790,6 @@ def _robust_block(
         flat[q] = G0[p]
         flat[q + 1] = G1[p]
         flat[q + 2] = G2[p]
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _robust_chunk(
-    c,
-    intensities,
-    dirs,
-    outer,
-    scales,
-    params,
-    G_out,
-    ok_out,
-    usable_out,
-    inlier_out,
-    normals,
-    albedo,
-    residual,
-    nan_count,
-    peaks,
-    states,
-):
-    """Blocks ``c · _ROBUST_CHUNK ..`` of the robust kernel, sharing one working memory."""
-    K, N = intensities.shape
-    n_blocks = (N + ROBUST_BLOCK - 1) // ROBUST_BLOCK
-    fbuf = np.empty((6 * K + 21) * ROBUST_BLOCK + _LANES, intensities.dtype)
-    bbuf = np.empty((3 * K + 4) * ROBUST_BLOCK, np.bool_)
-    ibuf = np.empty((K + 3) * ROBUST_BLOCK + 2 * K + 2, np.int32)
-    for b in range(c * _ROBUST_CHUNK, min((c + 1) * _ROBUST_CHUNK, n_blocks)):
-        _robust_block(
-            intensities,
-            dirs,
-            outer,
-            scales,
-            params,
-            b,
-            G_out,
-            ok_out,
-            usable_out,
-            inlier_out,
-            normals,
-            albedo,
-            residual,
-            nan_count,
-            peaks,
-            states,
-            fbuf,
-            bbuf,
-            ibuf,
-        )
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -753,6 +809,9 @@ def robust_gray(
     nan_count,
     peaks,
     states,
+    fbuf,
+    bbuf,
+    ibuf,
 ):
     """Robust photometric stereo for gray measurements (``method="robust"``), per pixel.
 
@@ -773,29 +832,33 @@ def robust_gray(
     scales : numpy.ndarray, shape (n_iter,), float64
         Robust scale at each reweighting iteration (estimated by the caller on a sample
         of pixels run through this kernel with ``states=True``).
-    params : numpy.ndarray, shape (8,), float64
+    params : numpy.ndarray, shape (9,), float64
         dark fraction, trim-dark, trim-bright, min lights to trim, outlier cutoff in
-        scales, shading power, squared light-condition bound, settled change.
+        scales, shading power, squared light-condition bound, settled change, pixels
+        per block (:func:`robust_block`).
     G_out, ok_out, usable_out, inlier_out
         With `states`: outputs (3, N), (N,), (K, N), (K, N) of the fit state.
     normals, albedo, residual : numpy.ndarray, shapes (N, 3), (N,), (N,)
         Without `states`: the results (NaN where the pixel is not solvable).
     nan_count : numpy.ndarray of int64, shape (n_blocks,)
-        Output: NaN measurements per block of :data:`ROBUST_BLOCK` pixels.
+        Output: NaN measurements per block of ``params[8]`` pixels.
     peaks : numpy.ndarray, shape (n_blocks, K)
         Output: each light's largest measurement per block (NaN ignored).
     states : bool
         Write the fit state instead of the results.
+    fbuf, bbuf, ibuf : numpy.ndarray
+        Working memory from :func:`robust_scratch`, one row per thread.
     """
-    n_blocks = (intensities.shape[1] + ROBUST_BLOCK - 1) // ROBUST_BLOCK
-    for c in prange((n_blocks + _ROBUST_CHUNK - 1) // _ROBUST_CHUNK):
-        _robust_chunk(
-            c,
+    block = int(params[8])
+    for b in prange((intensities.shape[1] + block - 1) // block):
+        t = numba.get_thread_id()
+        _robust_block(
             intensities,
             dirs,
             outer,
             scales,
             params,
+            b,
             G_out,
             ok_out,
             usable_out,
@@ -806,6 +869,9 @@ def robust_gray(
             nan_count,
             peaks,
             states,
+            fbuf[t],
+            bbuf[t],
+            ibuf[t],
         )
 
 
@@ -826,17 +892,20 @@ def robust_gray_serial(
     nan_count,
     peaks,
     states,
+    fbuf,
+    bbuf,
+    ibuf,
 ):
     """:func:`robust_gray` on one thread: for the small scale sample (no thread start-up)."""
-    n_blocks = (intensities.shape[1] + ROBUST_BLOCK - 1) // ROBUST_BLOCK
-    for c in range((n_blocks + _ROBUST_CHUNK - 1) // _ROBUST_CHUNK):
-        _robust_chunk(
-            c,
+    block = int(params[8])
+    for b in range((intensities.shape[1] + block - 1) // block):
+        _robust_block(
             intensities,
             dirs,
             outer,
             scales,
             params,
+            b,
             G_out,
             ok_out,
             usable_out,
@@ -847,4 +916,7 @@ def robust_gray_serial(
             nan_count,
             peaks,
             states,
+            fbuf[0],
+            bbuf[0],
+            ibuf[0],
         )

@@ -506,11 +506,12 @@ def _robust_kernel(
          d[:, 1] * d[:, 1], d[:, 1] * d[:, 2], d[:, 2] * d[:, 2]], axis=1
     )  # fmt: skip
     power = SHADING_POWER if K >= MIN_LIGHTS_TO_TRIM else 0.0
+    block = _ps_kernels.ROBUST_BLOCK
     params = np.array(
         [DARK_FRACTION, TRIM_DARK, TRIM_BRIGHT, MIN_LIGHTS_TO_TRIM, OUTLIER_CUTOFF, power,
-         MIN_LIGHT_CONDITION**2, SETTLED_CHANGE], dtype=np.float64
+         MIN_LIGHT_CONDITION**2, SETTLED_CHANGE, block], dtype=np.float64
     )  # fmt: skip
-    n_blocks = -(-n // _ps_kernels.ROBUST_BLOCK)
+    n_blocks = -(-n // block)
     rows = n if states else 0
     cols = 0 if states else n
     G = np.empty((3, rows), dtype=dtype)
@@ -528,6 +529,7 @@ def _robust_kernel(
         kernel,
         *(gray, d, outer, np.asarray(scales, dtype=np.float64), params, G, ok, usable),
         *(inlier, normals, albedo, residual, nans, peaks, states),
+        *_ps_kernels.robust_scratch(K, block, dtype, serial=states),
     )
     if states:
         return G, ok, usable, inlier
