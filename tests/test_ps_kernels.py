@@ -217,9 +217,9 @@ def test_robust_kernel_ranks_stable_with_ties():
         np.testing.assert_array_equal(rank, ref)
 
 
-@pytest.mark.parametrize("k", [3, 4, 5, 6, 7, 8, 11])
+@pytest.mark.parametrize("k", [3, 4, 5, 6, 7, 8, 11, 13, 16])
 def test_robust_kernel_normal_equations(k):
-    """``Σ w l lᵀ`` and ``Σ w I l`` of the robust kernel (four, two and one light per
+    """``Σ w l lᵀ`` and ``Σ w I l`` of the robust kernel (eight, four, two and one light per
     pass) against numpy, float64, to 1e-13 of each row's scale (summation order only; a
     sum that cancels to ~0, e.g. Σ w l_x l_y for a symmetric ring, has no relative
     accuracy)."""
@@ -237,7 +237,7 @@ def test_robust_kernel_normal_equations(k):
     assert (np.abs(acc[:9, :n] - ref) <= 1e-13 * scale).all()
 
 
-@pytest.mark.parametrize("k", [3, 4, 5, 6, 7, 8, 11])
+@pytest.mark.parametrize("k", [3, 4, 5, 6, 7, 8, 11, 13, 16])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_robust_kernel_column_fit_is_the_block_fit(k, dtype):
     """The scalar one-pixel fit of the robust kernel's sparse refits gives the block fit's
@@ -254,8 +254,22 @@ def test_robust_kernel_column_fit_is_the_block_fit(k, dtype):
     w[2:, 0] = 0  # column 0: two lights, singular
     G_block, ok_block = np.empty((3, n), dtype), np.empty(n, bool)
     _ps_kernels._weighted_fit(g, w, n, d, outer, 1e-6, G_block, ok_block, np.empty((13, n), dtype))
-    G_col = np.empty((3, n), dtype)
-    ok_col = np.array([_ps_kernels._fit_column(g, w, p, d, outer, 1e-6, G_col) for p in range(n)])
+    G_col, ok_col = np.full((3, n), 7.0, dtype), np.zeros(n, bool)
+    cols = np.arange(n - 1, -1, -1, dtype=np.int32)  # any order
+    _ps_kernels._fit_columns(g, w, cols, n, d, outer, 1e-6, G_col, ok_col)
     np.testing.assert_array_equal(ok_col, ok_block)
     assert not ok_col[0] and ok_col[1:].all()
     np.testing.assert_array_equal(G_col, G_block)  # NaN where not solvable, on both
+
+
+@pytest.mark.parametrize("k", [4, 8])
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_robust_kernel_non_finite_input_raises(k, value):
+    """A NaN or an infinity anywhere in the stack (here the last pixel of a
+    2000-pixel image: the kernel's fourth block) is an InputError naming it, not a
+    quietly invalid pixel."""
+    lights = ring(k, 40.0)
+    images = render(np.tile([0.0, 0.0, 1.0], (40, 50, 1)), 0.5, lights).astype(np.float32)
+    images[k - 1, 39, 49] = value
+    with pytest.raises(InputError, match="NaN" if np.isnan(value) else "inf"):
+        photometric.solve(images, lights, method="robust")

@@ -214,6 +214,61 @@ def _lin4(y, a, x, b, z, c, u, d, v, add):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _lin8(y, c0, c1, c2, c3, c4, c5, c6, c7, x0, x1, x2, x3, x4, x5, x6, x7, add):
+    """``y (+)= ((c0 x0 + c1 x1) + (c2 x2 + c3 x3)) + ((c4 x4 + c5 x5) + (c6 x6 + c7 x7))``."""
+    if add:
+        for p in range(y.shape[0]):
+            y[p] += ((c0 * x0[p] + c1 * x1[p]) + (c2 * x2[p] + c3 * x3[p])) + (
+                (c4 * x4[p] + c5 * x5[p]) + (c6 * x6[p] + c7 * x7[p])
+            )
+    else:
+        for p in range(y.shape[0]):
+            y[p] = ((c0 * x0[p] + c1 * x1[p]) + (c2 * x2[p] + c3 * x3[p])) + (
+                (c4 * x4[p] + c5 * x5[p]) + (c6 * x6[p] + c7 * x7[p])
+            )
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lin8_products(y, c, k, w, g, n, add):
+    """:func:`_lin8` of ``x_i = w[k + i] · g[k + i]`` (first `n` columns), ``c_i = c[k + i]``.
+
+    The products are formed in the loop, not stored: 16 rows read, one written.
+    """
+    c0, c1, c2, c3, c4, c5, c6, c7 = (
+        c[k],
+        c[k + 1],
+        c[k + 2],
+        c[k + 3],
+        c[k + 4],
+        c[k + 5],
+        c[k + 6],
+        c[k + 7],
+    )
+    w0, w1, w2, w3 = w[k, :n], w[k + 1, :n], w[k + 2, :n], w[k + 3, :n]
+    w4, w5, w6, w7 = w[k + 4, :n], w[k + 5, :n], w[k + 6, :n], w[k + 7, :n]
+    g0, g1, g2, g3 = g[k, :n], g[k + 1, :n], g[k + 2, :n], g[k + 3, :n]
+    g4, g5, g6, g7 = g[k + 4, :n], g[k + 5, :n], g[k + 6, :n], g[k + 7, :n]
+    if add:
+        for p in range(n):
+            y[p] += (
+                (c0 * (w0[p] * g0[p]) + c1 * (w1[p] * g1[p]))
+                + (c2 * (w2[p] * g2[p]) + c3 * (w3[p] * g3[p]))
+            ) + (
+                (c4 * (w4[p] * g4[p]) + c5 * (w5[p] * g5[p]))
+                + (c6 * (w6[p] * g6[p]) + c7 * (w7[p] * g7[p]))
+            )
+    else:
+        for p in range(n):
+            y[p] = (
+                (c0 * (w0[p] * g0[p]) + c1 * (w1[p] * g1[p]))
+                + (c2 * (w2[p] * g2[p]) + c3 * (w3[p] * g3[p]))
+            ) + (
+                (c4 * (w4[p] * g4[p]) + c5 * (w5[p] * g5[p]))
+                + (c6 * (w6[p] * g6[p]) + c7 * (w7[p] * g7[p]))
+            )
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _lin2(y, a, x, b, z, add):
     """``y (+)= a · x + b · z`` (1-D; accumulate when `add`)."""
     if add:
@@ -251,7 +306,18 @@ def _normal_equations(g, w, n, dirs, outer, acc):
     K = g.shape[0]
     t0, t1, t2, t3 = acc[9, :n], acc[10, :n], acc[11, :n], acc[12, :n]
     k = 0
-    while k + 4 <= K:  # four lights per pass: a quarter of the accumulator traffic
+    while k + 8 <= K:  # eight lights per pass: an eighth of the accumulator traffic
+        add = k > 0
+        w0, w1, w2, w3 = w[k, :n], w[k + 1, :n], w[k + 2, :n], w[k + 3, :n]
+        w4, w5, w6, w7 = w[k + 4, :n], w[k + 5, :n], w[k + 6, :n], w[k + 7, :n]
+        for j in range(6):
+            o = outer[k : k + 8, j]
+            _lin8(acc[j, :n], o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7],
+                  w0, w1, w2, w3, w4, w5, w6, w7, add)  # fmt: skip
+        for j in range(3):
+            _lin8_products(acc[6 + j, :n], dirs[:, j], k, w, g, n, add)
+        k += 8
+    while k + 4 <= K:  # then four lights per pass
         add = k > 0
         w0, w1, w2, w3 = w[k, :n], w[k + 1, :n], w[k + 2, :n], w[k + 3, :n]
         for j in range(6):
@@ -338,72 +404,104 @@ def _weighted_fit(g, w, n, dirs, outer, min_condition_sq, G, ok, acc):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _fit_column(g, w, p, dirs, outer, min_condition_sq, G):
-    """:func:`_weighted_fit` of the single column `p` of `g`, `w` (K, n) into ``G[:, p]``.
+def _fit_columns(g, w, cols, m, d, o, min_condition_sq, G, ok):
+    """:func:`_weighted_fit` of the columns ``cols[:m]`` of `g`, `w` (K, n), one at a time.
 
-    Scalar, in the same order of operations as :func:`_normal_equations` and
-    :func:`_weighted_fit` (so the same result to the last bit); returns whether the
-    weighted light matrix is well conditioned (else ``G[:, p]`` is NaN).
+    Scalar code, in the same order of operations as :func:`_normal_equations` and
+    :func:`_weighted_fit` (so the same result to the last bit), for a few scattered
+    columns: writes ``G[:, p]`` and ``ok[p]`` (whether the weighted light matrix is
+    well conditioned; else ``G[:, p]`` is NaN) for each ``p`` in ``cols[:m]``. One call
+    for all of them: a call costs more than a column's arithmetic.
     """
     K = g.shape[0]
     dtype = g.dtype
-    o, d = outer, dirs
-    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = dtype.type(0)
-    k = 0
-    while k + 4 <= K:  # four lights per step, as _lin4: (a·x + b·z) + (c·u + d·v)
-        i, j, u, v = k, k + 1, k + 2, k + 3
-        wi, wj, wu, wv = w[i, p], w[j, p], w[u, p], w[v, p]
-        ti, tj, tu, tv = wi * g[i, p], wj * g[j, p], wu * g[u, p], wv * g[v, p]
-        a00 += (o[i, 0] * wi + o[j, 0] * wj) + (o[u, 0] * wu + o[v, 0] * wv)
-        a01 += (o[i, 1] * wi + o[j, 1] * wj) + (o[u, 1] * wu + o[v, 1] * wv)
-        a02 += (o[i, 2] * wi + o[j, 2] * wj) + (o[u, 2] * wu + o[v, 2] * wv)
-        a11 += (o[i, 3] * wi + o[j, 3] * wj) + (o[u, 3] * wu + o[v, 3] * wv)
-        a12 += (o[i, 4] * wi + o[j, 4] * wj) + (o[u, 4] * wu + o[v, 4] * wv)
-        a22 += (o[i, 5] * wi + o[j, 5] * wj) + (o[u, 5] * wu + o[v, 5] * wv)
-        b0 += (d[i, 0] * ti + d[j, 0] * tj) + (d[u, 0] * tu + d[v, 0] * tv)
-        b1 += (d[i, 1] * ti + d[j, 1] * tj) + (d[u, 1] * tu + d[v, 1] * tv)
-        b2 += (d[i, 2] * ti + d[j, 2] * tj) + (d[u, 2] * tu + d[v, 2] * tv)
-        k += 4
-    if k + 2 <= K:  # then two, as _lin2
-        i, j = k, k + 1
-        wi, wj = w[i, p], w[j, p]
-        ti, tj = wi * g[i, p], wj * g[j, p]
-        a00 += o[i, 0] * wi + o[j, 0] * wj
-        a01 += o[i, 1] * wi + o[j, 1] * wj
-        a02 += o[i, 2] * wi + o[j, 2] * wj
-        a11 += o[i, 3] * wi + o[j, 3] * wj
-        a12 += o[i, 4] * wi + o[j, 4] * wj
-        a22 += o[i, 5] * wi + o[j, 5] * wj
-        b0 += d[i, 0] * ti + d[j, 0] * tj
-        b1 += d[i, 1] * ti + d[j, 1] * tj
-        b2 += d[i, 2] * ti + d[j, 2] * tj
-        k += 2
-    if k < K:  # then one, as _lin1
-        wi = w[k, p]
-        ti = wi * g[k, p]
-        a00 += o[k, 0] * wi
-        a01 += o[k, 1] * wi
-        a02 += o[k, 2] * wi
-        a11 += o[k, 3] * wi
-        a12 += o[k, 4] * wi
-        a22 += o[k, 5] * wi
-        b0 += d[k, 0] * ti
-        b1 += d[k, 1] * ti
-        b2 += d[k, 2] * ti
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    t = (a00 + a11 + a22) * dtype.type(1.0 / 3.0)
-    ok = (t > 0) & (det > dtype.type(min_condition_sq) * t * t * t)
-    inv = dtype.type(1.0) / det if ok else dtype.type(np.nan)
-    G[0, p] = (c00 * b0 + c01 * b1 + c02 * b2) * inv
-    G[1, p] = (c01 * b0 + c11 * b1 + c12 * b2) * inv
-    G[2, p] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-    return ok
+    bound = dtype.type(min_condition_sq)
+    one = dtype.type(1.0)
+    nan = dtype.type(np.nan)
+    # the body inline, not a function: a call would count references to every array
+    for c in range(m):
+        p = cols[c]
+        a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = dtype.type(0)
+        k = 0
+        while k + 8 <= K:  # eight lights per step, as _lin8: two groups of four, summed
+            s00 = s01 = s02 = s11 = s12 = s22 = r0 = r1 = r2 = dtype.type(0)
+            for half in range(2):
+                i, j, u, v = k + 4 * half, k + 4 * half + 1, k + 4 * half + 2, k + 4 * half + 3
+                wi, wj, wu, wv = w[i, p], w[j, p], w[u, p], w[v, p]
+                ti, tj, tu, tv = wi * g[i, p], wj * g[j, p], wu * g[u, p], wv * g[v, p]
+                s00 += (o[i, 0] * wi + o[j, 0] * wj) + (o[u, 0] * wu + o[v, 0] * wv)
+                s01 += (o[i, 1] * wi + o[j, 1] * wj) + (o[u, 1] * wu + o[v, 1] * wv)
+                s02 += (o[i, 2] * wi + o[j, 2] * wj) + (o[u, 2] * wu + o[v, 2] * wv)
+                s11 += (o[i, 3] * wi + o[j, 3] * wj) + (o[u, 3] * wu + o[v, 3] * wv)
+                s12 += (o[i, 4] * wi + o[j, 4] * wj) + (o[u, 4] * wu + o[v, 4] * wv)
+                s22 += (o[i, 5] * wi + o[j, 5] * wj) + (o[u, 5] * wu + o[v, 5] * wv)
+                r0 += (d[i, 0] * ti + d[j, 0] * tj) + (d[u, 0] * tu + d[v, 0] * tv)
+                r1 += (d[i, 1] * ti + d[j, 1] * tj) + (d[u, 1] * tu + d[v, 1] * tv)
+                r2 += (d[i, 2] * ti + d[j, 2] * tj) + (d[u, 2] * tu + d[v, 2] * tv)
+            a00 += s00
+            a01 += s01
+            a02 += s02
+            a11 += s11
+            a12 += s12
+            a22 += s22
+            b0 += r0
+            b1 += r1
+            b2 += r2
+            k += 8
+        while k + 4 <= K:  # then four, as _lin4: (a·x + b·z) + (c·u + d·v)
+            i, j, u, v = k, k + 1, k + 2, k + 3
+            wi, wj, wu, wv = w[i, p], w[j, p], w[u, p], w[v, p]
+            ti, tj, tu, tv = wi * g[i, p], wj * g[j, p], wu * g[u, p], wv * g[v, p]
+            a00 += (o[i, 0] * wi + o[j, 0] * wj) + (o[u, 0] * wu + o[v, 0] * wv)
+            a01 += (o[i, 1] * wi + o[j, 1] * wj) + (o[u, 1] * wu + o[v, 1] * wv)
+            a02 += (o[i, 2] * wi + o[j, 2] * wj) + (o[u, 2] * wu + o[v, 2] * wv)
+            a11 += (o[i, 3] * wi + o[j, 3] * wj) + (o[u, 3] * wu + o[v, 3] * wv)
+            a12 += (o[i, 4] * wi + o[j, 4] * wj) + (o[u, 4] * wu + o[v, 4] * wv)
+            a22 += (o[i, 5] * wi + o[j, 5] * wj) + (o[u, 5] * wu + o[v, 5] * wv)
+            b0 += (d[i, 0] * ti + d[j, 0] * tj) + (d[u, 0] * tu + d[v, 0] * tv)
+            b1 += (d[i, 1] * ti + d[j, 1] * tj) + (d[u, 1] * tu + d[v, 1] * tv)
+            b2 += (d[i, 2] * ti + d[j, 2] * tj) + (d[u, 2] * tu + d[v, 2] * tv)
+            k += 4
+        if k + 2 <= K:  # then two, as _lin2
+            i, j = k, k + 1
+            wi, wj = w[i, p], w[j, p]
+            ti, tj = wi * g[i, p], wj * g[j, p]
+            a00 += o[i, 0] * wi + o[j, 0] * wj
+            a01 += o[i, 1] * wi + o[j, 1] * wj
+            a02 += o[i, 2] * wi + o[j, 2] * wj
+            a11 += o[i, 3] * wi + o[j, 3] * wj
+            a12 += o[i, 4] * wi + o[j, 4] * wj
+            a22 += o[i, 5] * wi + o[j, 5] * wj
+            b0 += d[i, 0] * ti + d[j, 0] * tj
+            b1 += d[i, 1] * ti + d[j, 1] * tj
+            b2 += d[i, 2] * ti + d[j, 2] * tj
+            k += 2
+        if k < K:  # then one, as _lin1
+            wi = w[k, p]
+            ti = wi * g[k, p]
+            a00 += o[k, 0] * wi
+            a01 += o[k, 1] * wi
+            a02 += o[k, 2] * wi
+            a11 += o[k, 3] * wi
+            a12 += o[k, 4] * wi
+            a22 += o[k, 5] * wi
+            b0 += d[k, 0] * ti
+            b1 += d[k, 1] * ti
+            b2 += d[k, 2] * ti
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        t = (a00 + a11 + a22) * dtype.type(1.0 / 3.0)
+        good = (t > 0) & (det > bound * t * t * t)
+        inv = one / det if good else nan
+        G[0, p] = (c00 * b0 + c01 * b1 + c02 * b2) * inv
+        G[1, p] = (c01 * b0 + c11 * b1 + c12 * b2) * inv
+        G[2, p] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
+        ok[p] = good
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -524,29 +622,36 @@ def _robust_block(
     weighted = power != 0
     exponent = dtype.type(power)
     tol = dtype.type(params[7])
-    # the block's copy; NaN anywhere in it is counted (the caller raises naming its
-    # position), and the block maximum of each light (the "image dark everywhere" check)
-    bad = 0
+    # the block's copy and each pixel's sum (in `med`: the median of K <= 4 starts from
+    # it); a pixel whose sum is not finite holds a NaN or infinity, counted (the caller
+    # raises naming its position); the block maximum of each light (the "image dark
+    # everywhere" check)
     for k in range(K):
         src = intensities[k, start:stop]
         gk = g[k]
-        for p in range(n):
-            gk[p] = src[p]
-        for p in range(n):
-            bad += gk[p] != gk[p]
+        if k == 0:
+            for p in range(n):
+                v = src[p]
+                gk[p] = v
+                med[p] = v
+        else:
+            for p in range(n):
+                v = src[p]
+                gk[p] = v
+                med[p] += v
         peaks[b, k] = _block_max(gk, lanes)
+    bad = 0
+    for p in range(n):
+        bad += (med[p] - med[p]) != 0
     nan_count[b] = bad
     # 1. shadows: at most dark_fraction of the pixel's median
     if K <= 4:  # (sum − min − max) / (K − 2), as the numpy code
         lo = acc[0]
         hi = acc[1]
-        med[:] = g[0]
         lo[:] = g[0]
         hi[:] = g[0]
         for k in range(1, K):
             gk = g[k]
-            for p in range(n):
-                med[p] += gk[p]
             for p in range(n):
                 lo[p] = gk[p] if gk[p] < lo[p] else lo[p]
             for p in range(n):
@@ -605,7 +710,7 @@ def _robust_block(
     # follow G: recomputed for the whole block after a dense refit, per pixel otherwise
     if scales.shape[0] > 0:
         _fit_state(G, dirs, rho, pred)
-    n_moved = n  # pixels whose fit changed in the last iteration (the start: all)
+    n_moved = 0  # pixels whose fit changed in the last iteration: moved[:n_moved]
     for it in range(scales.shape[0]):
         cutoff = dtype.type(cutoff_sd * scales[it])
         # With 0/1 weights and the scale of the last iteration, a pixel's test can only
@@ -677,14 +782,11 @@ def _robust_block(
                 take[p] = (ok_new[p] & (cnt[p] >= 3)) & ((diff[p] > 0) | unsettled)
             change = acc[0]
             size = acc[1]
-            change[:n] = 0
-            size[:n] = 0
-            for j in range(3):
-                Gj, Hj = G[j], G_new[j]
-                for p in range(n):
-                    change[p] = max(change[p], abs(Hj[p] - Gj[p]))
-                for p in range(n):
-                    size[p] = max(size[p], abs(Hj[p]))
+            G0, G1, G2, H0, H1, H2 = G[0], G[1], G[2], G_new[0], G_new[1], G_new[2]
+            for p in range(n):
+                change[p] = max(abs(H0[p] - G0[p]), abs(H1[p] - G1[p]), abs(H2[p] - G2[p]))
+            for p in range(n):
+                size[p] = max(abs(H0[p]), abs(H1[p]), abs(H2[p]))
             taken = 0
             for p in range(n):
                 now = (diff[p] == 0) & (change[p] <= tol * size[p])
@@ -716,23 +818,32 @@ def _robust_block(
             _fit_state(G, dirs, rho, pred)
             continue
         # a few pixels: refitted one at a time (scalar code: the set-up of the vector
-        # loops would cost more than a few pixels' arithmetic), with the same arithmetic
+        # loops would cost more than a few pixels' arithmetic), with the same arithmetic;
+        # the per-light steps run along the rows (the block's rows are 2 KB apart)
         for i in range(m):
             p = idx[i]
-            for k in range(K):
-                if not new[k, p]:
-                    w_new[k, p] = zero
+            med[p] = one / rho[p]  # scratch, as in the dense refit
+        for k in range(K):
+            pk, nk, vk = pred[k], new[k], w_new[k]
+            for i in range(m):
+                p = idx[i]
+                if not nk[p]:
+                    vk[p] = zero
                 elif power == 0:
-                    w_new[k, p] = one
+                    vk[p] = one
                 elif power == 2:
-                    shade = pred[k, p] / rho[p]
-                    w_new[k, p] = shade * shade
+                    shade = pk[p] * med[p]
+                    vk[p] = shade * shade
                 else:
-                    w_new[k, p] = (pred[k, p] / rho[p]) ** exponent
-            # a pixel whose new inlier set cannot be solved keeps its previous fit
-            if _fit_column(g, w_new, p, dirs, outer, min_cond_sq, G_new) & (cnt[p] >= 3):
-                moved[n_moved] = p
-                n_moved += 1
+                    vk[p] = (pk[p] * med[p]) ** exponent
+        _fit_columns(g, w_new, idx, m, dirs, outer, min_cond_sq, G_new, ok_new)
+        # a pixel whose new inlier set cannot be solved keeps its previous fit
+        taken = 0
+        for i in range(m):
+            p = idx[i]
+            if ok_new[p] & (cnt[p] >= 3):
+                moved[taken] = p
+                taken += 1
                 change = zero
                 size = zero
                 for j in range(3):
@@ -741,13 +852,18 @@ def _robust_block(
                     G[j, p] = G_new[j, p]
                 settled[p] = (diff[p] == 0) & (change <= tol * size)
                 ok[p] = True
-                for k in range(K):
-                    inl[k, p] = new[k, p]
-                    w[k, p] = w_new[k, p]
                 r = np.sqrt(G[0, p] * G[0, p] + G[1, p] * G[1, p] + G[2, p] * G[2, p])
                 rho[p] = r if (r > 0) & ((r - r) == 0) else np.nan
-                for k in range(K):
-                    pred[k, p] = dirs[k, 0] * G[0, p] + dirs[k, 1] * G[1, p] + dirs[k, 2] * G[2, p]
+        G0, G1, G2 = G[0], G[1], G[2]
+        for k in range(K):
+            ik, nk, wk, vk, pk = inl[k], new[k], w[k], w_new[k], pred[k]
+            lx, ly, lz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+            for i in range(taken):
+                p = moved[i]
+                ik[p] = nk[p]
+                wk[p] = vk[p]
+                pk[p] = lx * G0[p] + ly * G1[p] + lz * G2[p]
+        n_moved = taken
     if states:
         G_out[:, start:stop] = G
         ok_out[start:stop] = ok
@@ -841,7 +957,7 @@ def robust_gray(
     normals, albedo, residual : numpy.ndarray, shapes (N, 3), (N,), (N,)
         Without `states`: the results (NaN where the pixel is not solvable).
     nan_count : numpy.ndarray of int64, shape (n_blocks,)
-        Output: NaN measurements per block of ``params[8]`` pixels.
+        Output: pixels holding a NaN or infinity, per block of ``params[8]`` pixels.
     peaks : numpy.ndarray, shape (n_blocks, K)
         Output: each light's largest measurement per block (NaN ignored).
     states : bool

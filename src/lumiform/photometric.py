@@ -551,19 +551,21 @@ def _robust_gray(
     refits every pixel, and on a real image some inlier set always changes.)
 
     Returns normals (N, 3), albedo, residual, valid, each light's largest measurement
-    ``peaks`` (K,) and ``finite`` (False when the stack holds NaN).
+    ``peaks`` (K,) and ``finite`` (False when the stack may hold a NaN or infinity).
     """
     K, n = gray.shape
     trim = K >= MIN_LIGHTS_TO_TRIM
     sample = np.ascontiguousarray(gray[:, :: max(1, n // _SCALE_SAMPLE)])
     dirs = light_dirs.astype(gray.dtype)
     # the sample has at most 2 · _SCALE_SAMPLE pixels, so _robust_scale uses all of it
-    G, _, usable, inlier = _robust_kernel(sample, light_dirs, [], states=True)
-    G_all = _weighted_fit(sample, dirs, usable.astype(gray.dtype))[0] if trim else G
-    scales = [_robust_scale(sample, dirs, G_all, usable, usable) or MIN_RELATIVE_SCALE]
-    for _ in range(MAX_ITERATIONS - 1):
-        G, _, usable, inlier = _robust_kernel(sample, light_dirs, scales, states=True)
-        scales.append(_robust_scale(sample, dirs, G, usable, inlier) or scales[-1])
+    # (a NaN or infinity in the sample: the full run below finds it and the caller raises)
+    with np.errstate(invalid="ignore", over="ignore"):
+        G, _, usable, inlier = _robust_kernel(sample, light_dirs, [], states=True)
+        G_all = _weighted_fit(sample, dirs, usable.astype(gray.dtype))[0] if trim else G
+        scales = [_robust_scale(sample, dirs, G_all, usable, usable) or MIN_RELATIVE_SCALE]
+        for _ in range(MAX_ITERATIONS - 1):
+            G, _, usable, inlier = _robust_kernel(sample, light_dirs, scales, states=True)
+            scales.append(_robust_scale(sample, dirs, G, usable, inlier) or scales[-1])
     normals, albedo, residual, nans, peaks = _robust_kernel(gray, light_dirs, scales, states=False)
     valid = np.isfinite(albedo)
     return normals, albedo, residual, valid, peaks, not nans.any()
