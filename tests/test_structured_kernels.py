@@ -96,3 +96,70 @@ def test_model_only_for_seed(seed_patterns):
         decode(gray.stack, gray, model=cap.model)
     with pytest.raises(InputError, match="must be a ReferencePlaneModel"):
         decode(cap.captures, seed_patterns, full_scale=FS12, model="plane")
+
+
+def _box_reference(src, width):
+    """The fractional box of each sample, ends clamped: the formula, pixel by pixel."""
+    n = src.size
+    cum = [0.0]
+    for v in src:
+        cum.append(cum[-1] + float(v))
+    out = np.empty(n)
+    for i in range(n):
+        half = 0.5 * width[i]
+        lo = max(i + 0.5 - half, 0.0)
+        hi = min(i + 0.5 + half, float(n))
+        il, ih = int(lo), int(hi)
+        il1, ih1 = min(il + 1, n), min(ih + 1, n)
+        fl = cum[il] + (cum[il1] - cum[il]) * (lo - il)
+        fh = cum[ih] + (cum[ih1] - cum[ih]) * (hi - ih)
+        out[i] = (fh - fl) / (hi - lo)
+    return out
+
+
+def test_box_runs_exact():
+    """The run-wise (vectorised) box is the per-pixel formula to the last bit.
+
+    Runs of equal widths (as the local period gives), single odd widths, boxes
+    wider than the row, and widths whose ends fall on integers.
+    """
+    rng = np.random.default_rng(1)
+    n = 700
+    src0, src1 = rng.normal(size=n), rng.normal(size=n) * 1e3
+    widths = np.repeat(rng.uniform(3.0, 60.0, 20), rng.integers(1, 70, 20))[:n]
+    widths = np.concatenate([widths, np.full(n - widths.size, 37.6)])
+    widths[[5, 300, 301, 650]] = [2.0, 21.0, 1e4, 0.7]  # integer ends, wider than the row
+    widths[400:460] = 2.0 * 17.0  # box ends on half-integers of c + 0.5 ± 17
+    widths[460:520] = 13.0 / 3.0
+    dst0, dst1 = np.empty(n), np.empty(n)
+    cum0, cum1 = np.empty(n + 1), np.empty(n + 1)
+    _kernels._box2(src0, src1, dst0, dst1, widths, n, cum0, cum1)
+    np.testing.assert_array_equal(dst0, _box_reference(src0, widths))
+    np.testing.assert_array_equal(dst1, _box_reference(src1, widths))
+
+
+def test_local_period_per_interval():
+    """The local period: twice the mean half-period spacing of the 3 crossings around a pixel."""
+    n = 400
+    x = np.arange(n)
+    diff = np.sin(2 * np.pi * x / (40.0 + 0.05 * x))
+    diff[100:103] = 0.0  # zeros: a crossing at an integer, twice
+    bad = np.zeros(n, bool)
+    bad[250:260] = True
+    out, xs = np.empty(n), np.empty(n)
+    _kernels._local_period(diff, bad, 50.0, n, out, xs)
+    cross = [
+        c + diff[c] / (diff[c] - diff[c + 1])
+        for c in range(n - 1)
+        if not bad[c] and not bad[c + 1] and (diff[c] > 0) != (diff[c + 1] > 0)
+    ]
+    m = len(cross)
+    want = np.full(n, 50.0)
+    for c in range(n):
+        j = sum(1 for v in cross if v <= c)  # crossings cross[j-1] <= c < cross[j]
+        if 1 <= j < m:
+            lo, hi = max(j - 2, 0), min(j + 1, m - 1)
+            want[c] = 2.0 * (cross[hi] - cross[lo]) / (hi - lo)
+    np.testing.assert_array_equal(out, want)
+    # the chirp's period at x: 2π / φ'(x) = (40 + 0.05 x)² / 40, 62.5 px at x = 200
+    assert out[200] == pytest.approx(62.5, rel=0.05)

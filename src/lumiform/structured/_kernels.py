@@ -47,68 +47,128 @@ _Q4 = 1.945506571482613964425e2
 _MOREBITS = 6.123233995736765886130e-17  # pi/2 - float(pi/2)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _atan2(y, x):  # pragma: no cover - compiled
-    """``atan2(y, x)`` to within 2 ulp (4.5e-16 rad) of ``math.atan2``."""
+    """``atan2(y, x)`` to within 2 ulp (4.5e-16 rad) of ``math.atan2`` for finite `y`, `x`.
+
+    Selects instead of branches (and no call), so a loop of it vectorises.
+    Signed zeros as ``math.atan2``; NaN in, NaN out; both infinite: NaN.
+    """
     ax = abs(x)
     ay = abs(y)
-    mx = max(ax, ay)
-    mn = min(ax, ay)
-    if mx == 0.0 or mx == math.inf or mn != mn:
-        return math.atan2(y, x)
-    t = mn / mx
-    base = 0.0
-    extra = 0.0
-    if t > 0.66:
-        base = 0.25 * math.pi
-        extra = 0.5 * _MOREBITS
-        t = (t - 1.0) / (t + 1.0)
+    swap = ay > ax
+    mx = ay if swap else ax
+    mn = ax if swap else ay
+    zero = mx == 0.0
+    t = mn / (1.0 if zero else mx)
+    big = t > 0.66
+    t = (t - 1.0) / (t + 1.0) if big else t
+    base = 0.25 * math.pi if big else 0.0
+    extra = 0.5 * _MOREBITS if big else 0.0
     z = t * t
     p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
     q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
     a = base + ((t * (z * p / q) + t) + extra)
-    if ay > ax:
-        a = (0.5 * math.pi + _MOREBITS) - a
-    if x < 0.0:
-        a = (math.pi + 2.0 * _MOREBITS) - a
+    a = (0.5 * math.pi + _MOREBITS) - a if swap else a
+    # x < 0, or x = -0 with y = ±0 (atan2(±0, -0) = ±pi)
+    neg = x < 0.0 or (zero and math.copysign(1.0, x) < 0.0)
+    a = (math.pi + 2.0 * _MOREBITS) - a if neg else a
     return math.copysign(a, y)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _box_px(cum0, cum1, dst0, dst1, i, width, n):  # pragma: no cover - compiled
+    """One output of :func:`_box2`: the clamped fractional box at sample `i`."""
+    half = 0.5 * width
+    lo = i + 0.5 - half
+    hi = i + 0.5 + half
+    if lo < 0.0:
+        lo = 0.0
+    if hi > n:
+        hi = float(n)
+    il = int(lo)
+    ih = int(hi)
+    il1 = min(il + 1, n)
+    ih1 = min(ih + 1, n)
+    fl_w = lo - il
+    fh_w = hi - ih
+    span = hi - lo
+    fl = cum0[il] + (cum0[il1] - cum0[il]) * fl_w
+    fh = cum0[ih] + (cum0[ih1] - cum0[ih]) * fh_w
+    dst0[i] = (fh - fl) / span
+    fl = cum1[il] + (cum1[il1] - cum1[il]) * fl_w
+    fh = cum1[ih] + (cum1[ih1] - cum1[ih]) * fh_w
+    dst1[i] = (fh - fl) / span
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _box2(src0, src1, dst0, dst1, width, n, cum0, cum1):  # pragma: no cover - compiled
     """Fractional box average of ``width[i]`` samples centred on each sample (ends clamped).
 
     Two signals filtered with the same widths; `cum0`, `cum1` are scratch of n + 1.
+    Along a run of equal widths the box ends sit at a fixed offset from the
+    sample, so the interior of the run reads the prefix sums contiguously (a
+    loop that vectorises); the result is checked to be exactly
+    :func:`_box_px`'s (the run is redone with it otherwise).
     """
+    a0 = 0.0
+    a1 = 0.0
     cum0[0] = 0.0
     cum1[0] = 0.0
     for i in range(n):
-        cum0[i + 1] = cum0[i] + src0[i]
-        cum1[i + 1] = cum1[i] + src1[i]
-    for i in range(n):
-        half = 0.5 * width[i]
-        lo = i + 0.5 - half
-        hi = i + 0.5 + half
-        if lo < 0.0:
-            lo = 0.0
-        if hi > n:
-            hi = float(n)
-        il = int(lo)
-        ih = int(hi)
-        il1 = min(il + 1, n)
-        ih1 = min(ih + 1, n)
-        fl_w = lo - il
-        fh_w = hi - ih
-        span = hi - lo
-        fl = cum0[il] + (cum0[il1] - cum0[il]) * fl_w
-        fh = cum0[ih] + (cum0[ih1] - cum0[ih]) * fh_w
-        dst0[i] = (fh - fl) / span
-        fl = cum1[il] + (cum1[il1] - cum1[il]) * fl_w
-        fh = cum1[ih] + (cum1[ih1] - cum1[ih]) * fh_w
-        dst1[i] = (fh - fl) / span
+        a0 += src0[i]
+        a1 += src1[i]
+        cum0[i + 1] = a0
+        cum1[i + 1] = a1
+    fn = float(n)
+    i = 0
+    while i < n:
+        wd = width[i]
+        j = i + 1
+        while j < n and width[j] == wd:
+            j += 1
+        # run [i, j): the box of sample c spans [c + kl + fl_w, c + kh + fh_w]
+        half = 0.5 * wd
+        kl = math.floor(0.5 - half)
+        kh = math.floor(0.5 + half)
+        a = min(max(i, -kl), j)
+        b = max(min(j, n - 1 - kh), a)
+        for c in range(i, a):
+            _box_px(cum0, cum1, dst0, dst1, c, wd, n)
+        m = b - a
+        if m > 0:
+            l0 = cum0[a + kl : a + kl + m + 1]
+            h0 = cum0[a + kh : a + kh + m + 1]
+            l1 = cum1[a + kl : a + kl + m + 1]
+            h1 = cum1[a + kh : a + kh + m + 1]
+            o0 = dst0[a:b]
+            o1 = dst1[a:b]
+            miss = 0
+            for q in range(m):
+                c = a + q
+                lo = c + 0.5 - half
+                hi = c + 0.5 + half
+                il = c + kl
+                ih = c + kh
+                miss |= (int(lo) != il) | (int(hi) != ih) | (lo < 0.0) | (hi > fn)
+                fl_w = lo - il
+                fh_w = hi - ih
+                span = hi - lo
+                fl = l0[q] + (l0[q + 1] - l0[q]) * fl_w
+                fh = h0[q] + (h0[q + 1] - h0[q]) * fh_w
+                o0[q] = (fh - fl) / span
+                fl = l1[q] + (l1[q + 1] - l1[q]) * fl_w
+                fh = h1[q] + (h1[q + 1] - h1[q]) * fh_w
+                o1[q] = (fh - fl) / span
+            if miss:  # a box end rounded across an integer: the general formula
+                for c in range(a, b):
+                    _box_px(cum0, cum1, dst0, dst1, c, wd, n)
+        for c in range(b, j):
+            _box_px(cum0, cum1, dst0, dst1, c, wd, n)
+        i = j
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _local_period(diff, bad, period, n, out, xs):  # pragma: no cover - compiled
     """Local 2^0 period: twice the spacing of the zero crossings of `diff` around each pixel.
 
@@ -122,20 +182,22 @@ def _local_period(diff, bad, period, n, out, xs):  # pragma: no cover - compiled
         if (not bad[c]) and (not bad[c + 1]) and ((d0 > 0.0) != (d1 > 0.0)):
             xs[m] = c + d0 / (d0 - d1)
             m += 1
-    j = 0
-    for c in range(n):
-        while j < m and xs[j] <= c:
-            j += 1
-        # crossings xs[j-1] <= c < xs[j]
+    # interval j: the pixels c with xs[j-1] <= c < xs[j] (one value each)
+    c = 0
+    for j in range(m + 1):
+        stop = n if j == m else min(max(math.ceil(xs[j]), c), n)
         if j >= 1 and j < m:
             lo = max(j - 2, 0)
             hi = min(j + 1, m - 1)
-            out[c] = 2.0 * (xs[hi] - xs[lo]) / (hi - lo)
+            val = 2.0 * (xs[hi] - xs[lo]) / (hi - lo)
         else:
-            out[c] = period
+            val = period
+        for cc in range(c, stop):
+            out[cc] = val
+        c = stop
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def seed_rows(
     arr,
     frame_idx,
@@ -339,16 +401,25 @@ def seed_rows(
             for c in range(1, n + 1):
                 if c < n and math.isnan(bpos[c - 1]) and ok[c] == ok[c - 1]:
                     continue
+                # the weights summed over runs of pixels with the same higher bits
+                # (one addition per pixel, then one per run and set bit)
                 wsum = 0.0
                 for j in range(n_hi):
                     votes[j] = 0.0
-                for cc in range(start, c):
-                    if ok[cc]:
-                        w = max(dist[cc], 0.05)
-                        wsum += w
-                        hb = hbits[cc]
-                        for j in range(n_hi):  # + w·bit: exact (w·0 = 0, w·1 = w)
-                            votes[j] += w * float((hb >> j) & 1)
+                hrun = -1
+                wrun = 0.0
+                for cc in range(start, c + 1):
+                    hb = hbits[cc] if cc < c and ok[cc] else hrun
+                    if hb != hrun or cc == c:
+                        if hrun >= 0:
+                            wsum += wrun
+                            for j in range(n_hi):
+                                if (hrun >> j) & 1:
+                                    votes[j] += wrun
+                        hrun = hb
+                        wrun = 0.0
+                    if cc < c and ok[cc]:
+                        wrun += max(dist[cc], 0.05)
                 hi = 0
                 if wsum > 0.0:
                     for j in range(n_hi):
@@ -359,13 +430,13 @@ def seed_rows(
                 start = c
             # code-guided unwrapping: stripe k centred on phase π(k − 1); the
             # hazard region: phase from the straight line between good neighbours
+            for c in range(n):
+                th = theta[c]
+                target = math.pi * (k[c] - 1.0)
+                ph[c] = th + _TWO_PI * np.rint((target - th) / _TWO_PI)
             lastg = -1
             for c in range(n):
                 okc = ok[c]
-                if okc:
-                    th = theta[c]
-                    target = math.pi * (k[c] - 1.0)
-                    ph[c] = th + _TWO_PI * np.rint((target - th) / _TWO_PI)
                 hz = okc and dist[c] < hazard_px
                 haz[c] = hz
                 hazard[r, c] = hz
@@ -386,12 +457,9 @@ def seed_rows(
                     ph[c] = th + _TWO_PI * np.rint((pred - th) / _TWO_PI)
             # projector coordinate, range check
             for c in range(n):
-                if ok[c]:
-                    val = (ph[c] + 1.5 * math.pi) * stripe_px / math.pi - 0.5
-                    if val > -1.0 and val < n_proj:
-                        u[c] = val
-                    else:
-                        ok[c] = False
+                val = (ph[c] + 1.5 * math.pi) * stripe_px / math.pi - 0.5
+                u[c] = val
+                ok[c] = ok[c] and val > -1.0 and val < n_proj
             # jumps of the coordinate: a depth edge or a wrong stripe order
             if jump_px > 0.0:
                 any_jump = False
@@ -424,18 +492,14 @@ def seed_rows(
                         if last - c < jump_rad:
                             ok[c] = False
             for c in range(n):
-                valid[r, c] = ok[c]
-                if ok[c]:
-                    coord[r, c] = u[c]
-                    code[r, c] = k[c]
-                    phase_out[r, c] = ph[c]
-                else:
-                    coord[r, c] = np.nan
-                    code[r, c] = -1
-                    phase_out[r, c] = np.nan
+                okc = ok[c]
+                valid[r, c] = okc
+                coord[r, c] = u[c] if okc else np.nan
+                code[r, c] = k[c] if okc else -1
+                phase_out[r, c] = ph[c] if okc else np.nan
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def row_jump_flags(coord, valid, jump_px, flags):  # pragma: no cover - compiled
     """Mark the ends of jumps of `coord` down the columns in `flags` (uint8, 1 = jump end).
 
@@ -465,7 +529,7 @@ def row_jump_flags(coord, valid, jump_px, flags):  # pragma: no cover - compiled
                     lastu[i] = coord[r, c]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def finish_rows(
     coord,
     valid,
@@ -493,6 +557,8 @@ def finish_rows(
     pixel of its row is invalid (the filter mixed that pixel in). With
     `with_height` the height of seed Eq. 4 (the parameters of
     :func:`height_reference_plane`) is written to `height`, NaN where invalid.
+    Where `valid` is False on entry, `coord`, `code` and `phase` must hold
+    NaN, −1, NaN already (as :func:`seed_rows` leaves them).
     """
     n_rows, n = coord.shape
     n_blocks = min(n_rows, 64)
@@ -501,17 +567,22 @@ def finish_rows(
         r_stop = (blk + 1) * n_rows // n_blocks
         ok = np.empty(n, np.bool_)
         fin = np.empty(n, np.bool_)
+        near = np.empty(n, np.uint8)
         for r in range(r_start, r_stop):
             lo = max(r - radius_rows, 0)
             hi = min(r + radius_rows, n_rows - 1)
-            for c in range(n):
-                okc = valid[r, c]
-                if okc and use_flags:
-                    for rr in range(lo, hi + 1):
-                        if flags[rr, c] != 0:
-                            okc = False
-                            break
-                ok[c] = okc
+            # (simple loops over whole rows, which the compiler vectorises)
+            if use_flags:
+                for c in range(n):
+                    near[c] = flags[lo, c]
+                for rr in range(lo + 1, hi + 1):
+                    for c in range(n):
+                        near[c] |= flags[rr, c]
+                for c in range(n):
+                    ok[c] = valid[r, c] and near[c] == 0
+            else:
+                for c in range(n):
+                    ok[c] = valid[r, c]
             if reach > 0:
                 last = -(10**9)
                 for c in range(n):
@@ -528,26 +599,22 @@ def finish_rows(
                     ok[c] = fin[c]
             for c in range(n):
                 okc = ok[c]
-                valid[r, c] = okc
-                if not okc:
+                if valid[r, c] and not okc:  # (the others hold NaN / -1 already)
                     coord[r, c] = np.nan
                     code[r, c] = -1
                     phase[r, c] = np.nan
-                if with_height:
-                    if okc:
-                        y_b = (coord[r, c] - p0) * pp
-                        y_c = ((c if cam_index_is_col else r) - c0) * cp
-                        s = y_b - y_c
-                        den = d - t * y_b / L + s
-                        if abs(den) > 1e-12 * d:
-                            height[r, c] = s * (L - t) / den
-                        else:
-                            height[r, c] = np.nan
-                    else:
-                        height[r, c] = np.nan
+                valid[r, c] = okc
+            if with_height:
+                for c in range(n):
+                    y_b = (coord[r, c] - p0) * pp
+                    y_c = ((c if cam_index_is_col else r) - c0) * cp
+                    s = y_b - y_c
+                    den = d - t * y_b / L + s
+                    hgt = s * (L - t) / den
+                    height[r, c] = hgt if ok[c] and abs(den) > 1e-12 * d else np.nan
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def height_reference_plane(
     u, ref, use_ref, L, t, d, p0, pp, c0, cp, along_cols, out
 ):  # pragma: no cover - compiled
