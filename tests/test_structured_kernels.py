@@ -163,3 +163,32 @@ def test_local_period_per_interval():
     np.testing.assert_array_equal(out, want)
     # the chirp's period at x: 2π / φ'(x) = (40 + 0.05 x)² / 40, 62.5 px at x = 200
     assert out[200] == pytest.approx(62.5, rel=0.05)
+
+
+def test_column_jumps_in_blocks_and_seams():
+    """Jump marks within blocks of rows plus :func:`seam_jump_flags` = one pass down the columns.
+
+    Invalid runs span whole blocks in some columns (the pair straddles several
+    seams), and jumps sit at seams and inside blocks.
+    """
+    rng = np.random.default_rng(2)
+    n_rows, n, n_blocks = 90, 40, 7
+    coord = np.cumsum(rng.normal(0.0, 0.3, (n_rows, n)), axis=0)
+    coord[rng.random((n_rows, n)) < 0.05] += 20.0  # single-pixel jumps
+    coord[38:, 5] += 30.0  # a jump at a seam row (38 = 3·90 // 7)
+    valid = rng.random((n_rows, n)) > 0.3
+    valid[10:70, 7] = False  # invalid across several blocks
+    valid[:, 8] = False
+    valid[36:40, 5] = True
+    coord[~valid] = np.nan
+    want = np.zeros((n_rows, n), np.uint8)
+    _kernels.row_jump_flags(coord, valid, 4.0, want)
+    got = np.zeros((n_rows, n), np.uint8)
+    for b in range(n_blocks):
+        r0, r1 = b * n_rows // n_blocks, (b + 1) * n_rows // n_blocks
+        part = np.zeros((r1 - r0, n), np.uint8)
+        _kernels.row_jump_flags(coord[r0:r1].copy(), valid[r0:r1].copy(), 4.0, part)
+        got[r0:r1] = part
+    _kernels.seam_jump_flags(coord, valid, 4.0, got, n_blocks)
+    np.testing.assert_array_equal(got, want)
+    assert want.sum() > 100 and want[37, 5] == want[38, 5] == 1

@@ -14,10 +14,15 @@ pixel, and pixels near a jump of the projector coordinate (a depth
 discontinuity or a wrong stripe order: the filter and the camera mix the two
 sides there), are invalid.
 
-Then :func:`row_jump_flags` marks jumps down the columns and
-:func:`finish_rows` invalidates near them, erodes by the filter reach and
-optionally computes the Eq. 4 height. No ``fastmath``: the results are
-reproducible to the last bit (Eq. 6 uses :func:`_atan2`, within 2 ulp of libm).
+The same pass marks the jumps down the columns within its block of rows and
+optionally computes the Eq. 4 height; :func:`seam_jump_flags` adds the jumps
+across the block seams (together the marks of :func:`row_jump_flags`), and
+:func:`finish_rows` invalidates near them and erodes by the filter reach.
+The row loops are written so that the compiler vectorises them (selects
+instead of branches; ``error_model="numpy"``: no Python zero-division check,
+which would keep a division out of vector code). No ``fastmath``: the
+results are reproducible to the last bit (Eq. 6 uses :func:`_atan2`, within
+2 ulp of libm).
 """
 
 from __future__ import annotations
@@ -27,7 +32,13 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["finish_rows", "height_reference_plane", "row_jump_flags", "seed_rows"]
+__all__ = [
+    "finish_rows",
+    "height_reference_plane",
+    "row_jump_flags",
+    "seam_jump_flags",
+    "seed_rows",
+]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -223,13 +234,24 @@ def seed_rows(
     dark,
     boundaries,
     hazard,
+    n_blocks,
+    flags,
+    with_height,
+    model,
+    cam_index_is_col,
+    height,
 ):  # pragma: no cover - compiled
     """Decode every row of the seed's captures; results written into the output arrays.
 
     `frame_idx` holds the capture index of bit ``bits−1`` … bit 1, then I1
     (bit 0), I2 (+π/2), I3 (anti-phase), I4 (+3π/2). Rows are processed in
-    blocks (one per parallel task) that share their scratch buffers, so a call
-    allocates nothing per row.
+    `n_blocks` blocks (one per parallel task) that share their scratch buffers,
+    so a call allocates nothing per row. With ``jump_px > 0`` the jumps of the
+    coordinate down the columns are marked in `flags` as
+    :func:`row_jump_flags` does, within each block (:func:`seam_jump_flags`
+    then adds those across the block seams). With `with_height` the Eq. 4
+    height (`model`: the parameters of :func:`height_reference_plane`) is
+    written to `height`, NaN where invalid.
     """
     n_rows = arr.shape[1]
     n = arr.shape[2]
@@ -239,7 +261,8 @@ def seed_rows(
     jump_rad = (math.ceil(0.5 * (period / 3.0 + period / 5.0)) if filt else 0) + (
         math.ceil(hazard_px) + 2
     )
-    n_blocks = min(n_rows, 64)
+    col_jumps = jump_px > 0.0
+    L, t, d, p0, pp, c0, cp = model
     i1 = frame_idx[n_hi]
     i2 = frame_idx[n_hi + 1]
     i3 = frame_idx[n_hi + 2]
@@ -278,6 +301,8 @@ def seed_rows(
         votes = np.zeros(16, np.float64)
         pk = np.empty(n, arr.dtype)
         hbits = np.empty(n, np.int64)
+        col_row = np.full(n, -1, np.int64)  # last valid row of each column in the block
+        col_u = np.zeros(n, np.float64)
         for r in range(r_start, r_stop):
             # saturation and darkness from the brightest of the frames (simple loops
             # over contiguous rows, which the compiler vectorises)
@@ -406,20 +431,21 @@ def seed_rows(
                 wsum = 0.0
                 for j in range(n_hi):
                     votes[j] = 0.0
-                hrun = -1
-                wrun = 0.0
-                for cc in range(start, c + 1):
-                    hb = hbits[cc] if cc < c and ok[cc] else hrun
-                    if hb != hrun or cc == c:
-                        if hrun >= 0:
-                            wsum += wrun
-                            for j in range(n_hi):
-                                if (hrun >> j) & 1:
-                                    votes[j] += wrun
-                        hrun = hb
-                        wrun = 0.0
-                    if cc < c and ok[cc]:
-                        wrun += max(dist[cc], 0.05)
+                cc = start
+                while cc < c:
+                    while cc < c and not ok[cc]:
+                        cc += 1
+                    if cc == c:
+                        break
+                    hrun = hbits[cc]  # a run: valid pixels of these bits (others between)
+                    wrun = 0.0
+                    while cc < c and (hbits[cc] == hrun or not ok[cc]):
+                        wrun += max(dist[cc], 0.05) if ok[cc] else 0.0
+                        cc += 1
+                    wsum += wrun
+                    for j in range(n_hi):
+                        if (hrun >> j) & 1:
+                            votes[j] += wrun
                 hi = 0
                 if wsum > 0.0:
                     for j in range(n_hi):
@@ -497,6 +523,25 @@ def seed_rows(
                 coord[r, c] = u[c] if okc else np.nan
                 code[r, c] = k[c] if okc else -1
                 phase_out[r, c] = ph[c] if okc else np.nan
+            if with_height:  # Eq. 4, as height_reference_plane
+                for c in range(n):
+                    y_b = (u[c] - p0) * pp
+                    y_c = ((c if cam_index_is_col else r) - c0) * cp
+                    s = y_b - y_c
+                    den = d - t * y_b / L + s
+                    hgt = s * (L - t) / den
+                    height[r, c] = hgt if ok[c] and abs(den) > 1e-12 * d else np.nan
+            if col_jumps:  # down the columns, as row_jump_flags (within the block)
+                for c in range(n):
+                    flags[r, c] = 0
+                for c in range(n):
+                    if ok[c]:
+                        lv = col_row[c]
+                        if lv >= 0 and abs(u[c] - col_u[c]) > jump_px * (r - lv):
+                            flags[lv, c] = 1
+                            flags[r, c] = 1
+                        col_row[c] = r
+                        col_u[c] = u[c]
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -529,6 +574,33 @@ def row_jump_flags(coord, valid, jump_px, flags):  # pragma: no cover - compiled
                     lastu[i] = coord[r, c]
 
 
+@numba.njit(cache=True, error_model="numpy")
+def seam_jump_flags(coord, valid, jump_px, flags, n_blocks):  # pragma: no cover - compiled
+    """Add the jumps :func:`seed_rows` cannot see: between rows of different blocks.
+
+    For each column, the first valid row of a block and the last valid row
+    before it (in any earlier block): marked as :func:`row_jump_flags` marks
+    them. Each pair of consecutive valid rows straddling a seam is tested
+    once; the scans cover each column at most twice.
+    """
+    n_rows, n = coord.shape
+    for b in range(1, n_blocks):
+        s = b * n_rows // n_blocks
+        s_next = (b + 1) * n_rows // n_blocks
+        for c in range(n):
+            r1 = s
+            while r1 < s_next and not valid[r1, c]:
+                r1 += 1
+            if r1 == s_next:
+                continue  # none in this block: a later seam sees the pair
+            lv = s - 1
+            while lv >= 0 and not valid[lv, c]:
+                lv -= 1
+            if lv >= 0 and abs(coord[r1, c] - coord[lv, c]) > jump_px * (r1 - lv):
+                flags[lv, c] = 1
+                flags[r1, c] = 1
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def finish_rows(
     coord,
@@ -540,25 +612,16 @@ def finish_rows(
     radius_rows,
     reach,
     with_height,
-    L,
-    t,
-    d,
-    p0,
-    pp,
-    c0,
-    cp,
-    cam_index_is_col,
     height,
 ):  # pragma: no cover - compiled
-    """Invalidate near row jumps and erode by the filter reach; optional Eq. 4 height.
+    """Invalidate near row jumps and erode by the filter reach.
 
     A pixel within `radius_rows` rows of a jump end in `flags` (when
     `use_flags`) is invalid; then a pixel within `reach` columns of an invalid
-    pixel of its row is invalid (the filter mixed that pixel in). With
-    `with_height` the height of seed Eq. 4 (the parameters of
-    :func:`height_reference_plane`) is written to `height`, NaN where invalid.
-    Where `valid` is False on entry, `coord`, `code` and `phase` must hold
-    NaN, −1, NaN already (as :func:`seed_rows` leaves them).
+    pixel of its row is invalid (the filter mixed that pixel in). Where
+    `valid` is False on entry, `coord`, `code`, `phase` (and `height`, with
+    `with_height`) must hold NaN, −1, NaN (NaN) already, as :func:`seed_rows`
+    leaves them; the pixels invalidated here get the same.
     """
     n_rows, n = coord.shape
     n_blocks = min(n_rows, 64)
@@ -603,15 +666,9 @@ def finish_rows(
                     coord[r, c] = np.nan
                     code[r, c] = -1
                     phase[r, c] = np.nan
+                    if with_height:
+                        height[r, c] = np.nan
                 valid[r, c] = okc
-            if with_height:
-                for c in range(n):
-                    y_b = (coord[r, c] - p0) * pp
-                    y_c = ((c if cam_index_is_col else r) - c0) * cp
-                    s = y_b - y_c
-                    den = d - t * y_b / L + s
-                    hgt = s * (L - t) / den
-                    height[r, c] = hgt if ok[c] and abs(den) > 1e-12 * d else np.nan
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")

@@ -249,6 +249,16 @@ def _decode_seed(
         "hazard": np.empty(shape, bool),
     }
     jump = float(ps.stripe_px or 0.0) / 2.0 if jump_px is None else float(jump_px)
+    # jumps across the rows (camera blur mixes two depths there) are marked in
+    # the decoding pass within each block of rows, then across the block seams;
+    # Eq. 4 when a model is given, in the same pass
+    n_blocks = min(shape[0], 64)
+    flags = np.empty(shape, np.uint8) if jump > 0 else np.empty((1, 1), np.uint8)
+    with_height = model is not None
+    out["height"] = np.empty(shape if with_height else (1, 1), np.float64)
+    m = model if model is not None else ReferencePlaneModel(1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
+    params = [m.L_mm, m.t_mm, m.d_mm, m.proj_origin_px, m.proj_pitch_mm]
+    params += [m.cam_origin_px, m.cam_pitch_mm]
     _kernels.seed_rows(
         arr,
         idx,
@@ -274,17 +284,18 @@ def _decode_seed(
         out["dark"],
         out["boundaries"],
         out["hazard"],
+        n_blocks,
+        flags,
+        with_height,
+        tuple(float(v) for v in params),
+        (m.axis == "x") == (cam_axis == "x"),
+        out["height"],
     )
-    # jumps across the rows (camera blur mixes two depths there), then the erosion
-    # by the filter reach (an invalid pixel may be another surface: the filter
-    # mixed it in), and Eq. 4 when a model is given: one more pass over the rows
-    flags = np.empty(shape, np.uint8) if jump > 0 else np.empty((1, 1), np.uint8)
     if jump > 0:
-        _kernels.row_jump_flags(out["coord"], out["valid"], jump, flags)
+        _kernels.seam_jump_flags(out["coord"], out["valid"], jump, flags, n_blocks)
+    # then the erosion by the filter reach (an invalid pixel may be another
+    # surface: the filter mixed it in): one more pass over the rows
     reach = int(np.ceil(0.5 * (period / 3.0 + period / 5.0))) if period > 0 else 0
-    with_height = model is not None
-    out["height"] = np.empty(shape if with_height else (1, 1), np.float64)
-    m = model if model is not None else ReferencePlaneModel(1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
     _kernels.finish_rows(
         out["coord"],
         out["valid"],
@@ -295,14 +306,6 @@ def _decode_seed(
         2,
         reach,
         with_height,
-        float(m.L_mm),
-        float(m.t_mm),
-        float(m.d_mm),
-        float(m.proj_origin_px),
-        float(m.proj_pitch_mm),
-        float(m.cam_origin_px),
-        float(m.cam_pitch_mm),
-        (m.axis == "x") == (cam_axis == "x"),
         out["height"],
     )
     if not with_height:
