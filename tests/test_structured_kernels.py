@@ -192,3 +192,21 @@ def test_column_jumps_in_blocks_and_seams():
     _kernels.seam_jump_flags(coord, valid, 4.0, got, n_blocks)
     np.testing.assert_array_equal(got, want)
     assert want.sum() > 100 and want[37, 5] == want[38, 5] == 1
+
+
+def test_seed_phase_from_coordinate(seed_patterns):
+    """Seed `phase` (from `projector_px` on access) is the unwrapped Eq. 6 phase of the 2^0 period.
+
+    Truth: the wrapped phase the decoder measured (Eq. 6) differs from it by
+    whole turns; the stripe code k puts stripe k around phase π(k − 1).
+    """
+    cap = _capture("face", seed_patterns)
+    res = decode(cap.captures, seed_patterns, full_scale=FS12)
+    ok = res.valid & ~res.hazard
+    phase = res.phase
+    assert phase is res.phase  # computed once
+    assert np.array_equal(np.isnan(phase), ~res.valid)
+    turns = (phase[ok] - res.wrapped_phase[ok]) / (2 * np.pi)
+    assert np.max(np.abs(turns - np.rint(turns))) < 1e-6  # float32 wrapped phase
+    k = res.code[ok]
+    assert np.max(np.abs(phase[ok] - np.pi * (k - 1.0))) <= np.pi + 1e-9

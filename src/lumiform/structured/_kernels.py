@@ -226,7 +226,6 @@ def seed_rows(
     coord,
     code,
     wrapped,
-    phase_out,
     modulation,
     average,
     valid,
@@ -522,7 +521,6 @@ def seed_rows(
                 valid[r, c] = okc
                 coord[r, c] = u[c] if okc else np.nan
                 code[r, c] = k[c] if okc else -1
-                phase_out[r, c] = ph[c] if okc else np.nan
             if with_height:  # Eq. 4, as height_reference_plane
                 for c in range(n):
                     y_b = (u[c] - p0) * pp
@@ -606,7 +604,6 @@ def finish_rows(
     coord,
     valid,
     code,
-    phase,
     flags,
     use_flags,
     radius_rows,
@@ -619,8 +616,8 @@ def finish_rows(
     A pixel within `radius_rows` rows of a jump end in `flags` (when
     `use_flags`) is invalid; then a pixel within `reach` columns of an invalid
     pixel of its row is invalid (the filter mixed that pixel in). Where
-    `valid` is False on entry, `coord`, `code`, `phase` (and `height`, with
-    `with_height`) must hold NaN, −1, NaN (NaN) already, as :func:`seed_rows`
+    `valid` is False on entry, `coord`, `code` (and `height`, with
+    `with_height`) must hold NaN, −1 (NaN) already, as :func:`seed_rows`
     leaves them; the pixels invalidated here get the same.
     """
     n_rows, n = coord.shape
@@ -665,7 +662,6 @@ def finish_rows(
                 if valid[r, c] and not okc:  # (the others hold NaN / -1 already)
                     coord[r, c] = np.nan
                     code[r, c] = -1
-                    phase[r, c] = np.nan
                     if with_height:
                         height[r, c] = np.nan
                 valid[r, c] = okc

@@ -76,7 +76,10 @@ class DecodeResult:
     wrapped_phase : numpy.ndarray or None, shape (H, W)
         Seed: Eq. 6 phase of the ``2^0`` period; phase: finest period. Radians.
     phase : numpy.ndarray or None, shape (H, W)
-        Unwrapped (absolute) phase, radians, NaN where invalid.
+        Unwrapped (absolute) phase, radians, NaN where invalid. Seed: computed
+        from `projector_px` on first access, ``π (u + ½) / s − 3π/2`` (``s`` the
+        stripe width in projector px; the decoder's own value to ~1e-13 rad),
+        so a decode does not write another full-size float64 map.
     modulation : numpy.ndarray, shape (H, W)
         Quality: modulation ``B`` (seed Eq. 5; phase: smallest over periods;
         Gray: half the second-smallest ``|pattern − inverse|`` of each axis), in
@@ -102,7 +105,7 @@ class DecodeResult:
     projector_px: np.ndarray
     code: np.ndarray
     wrapped_phase: np.ndarray | None
-    phase: np.ndarray | None
+    _phase: np.ndarray | None
     modulation: np.ndarray
     average: np.ndarray
     valid: np.ndarray
@@ -113,6 +116,17 @@ class DecodeResult:
     scheme: str
     axis: str
     height_mm: np.ndarray | None = None
+    # seed: (scale, offset) of phase = (projector_px + ½)·scale − offset
+    _phase_from_px: tuple[float, float] | None = None
+
+    @property
+    def phase(self) -> np.ndarray | None:
+        """Unwrapped (absolute) phase, radians, NaN where invalid (see the class notes)."""
+        if self._phase is None and self._phase_from_px is not None:
+            scale, offset = self._phase_from_px
+            phase = (self.projector_px + 0.5) * scale - offset
+            object.__setattr__(self, "_phase", phase)  # computed once, then kept
+        return self._phase
 
 
 def _frames(captures: Any, patterns: PatternSet) -> np.ndarray:
@@ -239,7 +253,6 @@ def _decode_seed(
         "coord": np.empty(shape, np.float64),
         "code": np.empty(shape, np.int32),
         "wrapped": np.empty(shape, np.float32),
-        "phase": np.empty(shape, np.float64),
         "modulation": np.empty(shape, np.float32),
         "average": np.empty(shape, np.float32),
         "valid": np.empty(shape, bool),
@@ -276,7 +289,6 @@ def _decode_seed(
         out["coord"],
         out["code"],
         out["wrapped"],
-        out["phase"],
         out["modulation"],
         out["average"],
         out["valid"],
@@ -300,7 +312,6 @@ def _decode_seed(
         out["coord"],
         out["valid"],
         out["code"],
-        out["phase"],
         flags,
         jump > 0,
         2,
@@ -310,6 +321,7 @@ def _decode_seed(
     )
     if not with_height:
         out["height"] = None
+    out["phase"] = None  # from the coordinate, on access (DecodeResult.phase)
     return out
 
 
@@ -578,11 +590,12 @@ def decode(
         coord = np.where(valid, out["coord"], np.nan)
         code = np.where(valid, out["code"], -1).astype(np.int32)
         phase = None if out["phase"] is None else np.where(valid, out["phase"], np.nan)
+    stripe = float(patterns.stripe_px or 0.0)
     return DecodeResult(
         projector_px=coord,
         code=code,
         wrapped_phase=out["wrapped"],
-        phase=phase,
+        _phase=phase,
         modulation=out["modulation"],
         average=out["average"],
         valid=valid,
@@ -593,4 +606,5 @@ def decode(
         scheme=scheme,
         axis=patterns.axis,
         height_mm=out.get("height"),
+        _phase_from_px=(np.pi / stripe, 1.5 * np.pi) if scheme == "seed" else None,
     )
