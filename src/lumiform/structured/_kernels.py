@@ -293,8 +293,6 @@ def seed_rows(
         ph = np.empty(n, np.float64)
         theta = np.empty(n, np.float64)
         haz = np.empty(n, np.bool_)
-        left = np.empty(n, np.int64)
-        right = np.empty(n, np.int64)
         u = np.empty(n, np.float64)
         jump = np.empty(n, np.bool_)
         votes = np.zeros(16, np.float64)
@@ -459,27 +457,26 @@ def seed_rows(
                 th = theta[c]
                 target = math.pi * (k[c] - 1.0)
                 ph[c] = th + _TWO_PI * np.rint((target - th) / _TWO_PI)
-            lastg = -1
             for c in range(n):
-                okc = ok[c]
-                hz = okc and dist[c] < hazard_px
+                hz = ok[c] and dist[c] < hazard_px
                 haz[c] = hz
                 hazard[r, c] = hz
-                if okc and not hz:
-                    lastg = c
-                left[c] = lastg
-            lastg = n
-            for c in range(n - 1, -1, -1):
-                if ok[c] and not haz[c]:
-                    lastg = c
-                right[c] = lastg
+            # good: valid, not hazard; lo = the last good pixel before c, hi2 the
+            # first after it (found once per hazard run, then kept)
+            lo = -1
+            hi2 = -1
             for c in range(n):
-                if haz[c] and left[c] >= 0 and right[c] < n and right[c] - left[c] <= window_px:
-                    lo = left[c]
-                    hi2 = right[c]
-                    pred = ph[lo] + (ph[hi2] - ph[lo]) * (c - lo) / max(hi2 - lo, 1)
-                    th = theta[c]
-                    ph[c] = th + _TWO_PI * np.rint((pred - th) / _TWO_PI)
+                if haz[c]:
+                    if hi2 < c:
+                        hi2 = c + 1
+                        while hi2 < n and not (ok[hi2] and not haz[hi2]):
+                            hi2 += 1
+                    if lo >= 0 and hi2 < n and hi2 - lo <= window_px:
+                        pred = ph[lo] + (ph[hi2] - ph[lo]) * (c - lo) / max(hi2 - lo, 1)
+                        th = theta[c]
+                        ph[c] = th + _TWO_PI * np.rint((pred - th) / _TWO_PI)
+                elif ok[c]:
+                    lo = c
             # projector coordinate, range check
             for c in range(n):
                 val = (ph[c] + 1.5 * math.pi) * stripe_px / math.pi - 0.5
@@ -644,17 +641,19 @@ def finish_rows(
                 for c in range(n):
                     ok[c] = valid[r, c]
             if reach > 0:
-                last = -(10**9)
+                # invalid within `reach` of each run of invalid pixels [a, c)
                 for c in range(n):
-                    if not ok[c]:
-                        last = c
-                    fin[c] = ok[c] and c - last > reach
-                last = 10**9
-                for c in range(n - 1, -1, -1):
-                    if not ok[c]:
-                        last = c
-                    if last - c <= reach:
-                        fin[c] = False
+                    fin[c] = ok[c]
+                c = 0
+                while c < n:
+                    if ok[c]:
+                        c += 1
+                        continue
+                    a = c
+                    while c < n and not ok[c]:
+                        c += 1
+                    for cc in range(max(a - reach, 0), min(c + reach, n)):
+                        fin[cc] = False
                 for c in range(n):
                     ok[c] = fin[c]
             for c in range(n):
