@@ -300,6 +300,8 @@ def seed_rows(
         hbits = np.empty(n, np.int64)
         col_row = np.full(n, -1, np.int64)  # last valid row of each column in the block
         col_u = np.zeros(n, np.float64)
+        col_prev = np.empty(n, np.int64)
+        bidx = np.empty(n, np.int64)
         for r in range(r_start, r_stop):
             # saturation and darkness from the brightest of the frames (simple loops
             # over contiguous rows, which the compiler vectorises)
@@ -402,22 +404,26 @@ def seed_rows(
                 boundaries[r, c] = bp
             bpos[n - 1] = np.nan
             boundaries[r, n - 1] = np.nan
-            # distance to the nearest boundary
-            prev = np.nan
+            # distance to the nearest boundary: the boundary before (at a lower
+            # index) and the one at or after each pixel, interval by interval
+            m = 0
             for c in range(n):
-                dist[c] = c - prev if not math.isnan(prev) else np.inf
                 if not math.isnan(bpos[c]):
-                    prev = bpos[c]
-            nxt = np.nan
-            for c in range(n - 1, -1, -1):
-                if not math.isnan(bpos[c]):
-                    nxt = bpos[c]
-                if not math.isnan(nxt):
-                    dn = nxt - c
-                    if dn < dist[c]:
-                        dist[c] = dn
-                if math.isinf(dist[c]):
-                    dist[c] = hazard_px + 1.0
+                    bidx[m] = c
+                    m += 1
+            c_lo = 0
+            for j in range(m + 1):
+                c_hi = bidx[j] + 1 if j < m else n
+                has_prev = j > 0
+                has_next = j < m
+                pv = bpos[bidx[j - 1]] if has_prev else 0.0
+                nx = bpos[bidx[j]] if has_next else 0.0
+                for c in range(c_lo, c_hi):
+                    dc = c - pv if has_prev else np.inf
+                    dn = nx - c
+                    dc = dn if has_next and dn < dc else dc
+                    dist[c] = hazard_px + 1.0 if dc == np.inf else dc
+                c_lo = c_hi
             # segments between boundaries / validity changes: vote the higher bits
             start = 0
             for c in range(1, n + 1):
@@ -527,16 +533,21 @@ def seed_rows(
                     hgt = s * (L - t) / den
                     height[r, c] = hgt if ok[c] and abs(den) > 1e-12 * d else np.nan
             if col_jumps:  # down the columns, as row_jump_flags (within the block)
-                for c in range(n):
-                    flags[r, c] = 0
-                for c in range(n):
-                    if ok[c]:
-                        lv = col_row[c]
-                        if lv >= 0 and abs(u[c] - col_u[c]) > jump_px * (r - lv):
-                            flags[lv, c] = 1
-                            flags[r, c] = 1
-                        col_row[c] = r
-                        col_u[c] = u[c]
+                any_jump = False
+                for c in range(n):  # (selects: the loop vectorises)
+                    okc = ok[c]
+                    lv = col_row[c]
+                    jc = okc and lv >= 0 and abs(u[c] - col_u[c]) > jump_px * (r - lv)
+                    jump[c] = jc
+                    col_prev[c] = lv
+                    any_jump |= jc
+                    flags[r, c] = 1 if jc else 0
+                    col_row[c] = r if okc else lv
+                    col_u[c] = u[c] if okc else col_u[c]
+                if any_jump:  # the upper end of each jump
+                    for c in range(n):
+                        if jump[c]:
+                            flags[col_prev[c], c] = 1
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
