@@ -34,9 +34,10 @@ FFT keeps a depth edge from spreading beyond half a period. P is the strongest
 peak of the ``2^0 − anti-phase`` row spectra (24 rows) unless `lowpass` gives it.
 
 The seed decoder runs as compiled passes over blocks of rows
-(:mod:`lumiform.structured._kernels`, numba, two threads): one decodes, one
-marks coordinate jumps down the columns, one invalidates near them, erodes by
-the filter reach and, with ``model=``, computes the Eq. 4 height. Pixels whose filter
+(:mod:`lumiform.structured._kernels`, numba, two threads): one decodes, marks
+coordinate jumps down the columns and, with ``model=``, computes the Eq. 4
+height; a short serial pass adds the jumps across the blocks' seams; the last
+invalidates near the jumps and erodes by the filter reach. Pixels whose filter
 support reaches a saturated or dark pixel, and pixels near a jump of the
 decoded coordinate larger than `jump_px` (a depth edge: the filter and the
 camera mix both sides; or a wrong stripe order) are invalid.
