@@ -96,3 +96,117 @@ def test_model_only_for_seed(seed_patterns):
         decode(gray.stack, gray, model=cap.model)
     with pytest.raises(InputError, match="must be a ReferencePlaneModel"):
         decode(cap.captures, seed_patterns, full_scale=FS12, model="plane")
+
+
+def _box_reference(src, width):
+    """The fractional box of each sample, ends clamped: the formula, pixel by pixel."""
+    n = src.size
+    cum = [0.0]
+    for v in src:
+        cum.append(cum[-1] + float(v))
+    out = np.empty(n)
+    for i in range(n):
+        half = 0.5 * width[i]
+        lo = max(i + 0.5 - half, 0.0)
+        hi = min(i + 0.5 + half, float(n))
+        il, ih = int(lo), int(hi)
+        il1, ih1 = min(il + 1, n), min(ih + 1, n)
+        fl = cum[il] + (cum[il1] - cum[il]) * (lo - il)
+        fh = cum[ih] + (cum[ih1] - cum[ih]) * (hi - ih)
+        out[i] = (fh - fl) / (hi - lo)
+    return out
+
+
+def test_box_runs_exact():
+    """The run-wise (vectorised) box is the per-pixel formula to the last bit.
+
+    Runs of equal widths (as the local period gives), single odd widths, boxes
+    wider than the row, and widths whose ends fall on integers.
+    """
+    rng = np.random.default_rng(1)
+    n = 700
+    src0, src1 = rng.normal(size=n), rng.normal(size=n) * 1e3
+    widths = np.repeat(rng.uniform(3.0, 60.0, 20), rng.integers(1, 70, 20))[:n]
+    widths = np.concatenate([widths, np.full(n - widths.size, 37.6)])
+    widths[[5, 300, 301, 650]] = [2.0, 21.0, 1e4, 0.7]  # integer ends, wider than the row
+    widths[400:460] = 2.0 * 17.0  # box ends on half-integers of c + 0.5 ± 17
+    widths[460:520] = 13.0 / 3.0
+    dst0, dst1 = np.empty(n), np.empty(n)
+    cum0, cum1 = np.empty(n + 1), np.empty(n + 1)
+    _kernels._box2(src0, src1, dst0, dst1, widths, n, cum0, cum1)
+    np.testing.assert_array_equal(dst0, _box_reference(src0, widths))
+    np.testing.assert_array_equal(dst1, _box_reference(src1, widths))
+
+
+def test_local_period_per_interval():
+    """The local period: twice the mean half-period spacing of the 3 crossings around a pixel."""
+    n = 400
+    x = np.arange(n)
+    diff = np.sin(2 * np.pi * x / (40.0 + 0.05 * x))
+    diff[100:103] = 0.0  # zeros: a crossing at an integer, twice
+    bad = np.zeros(n, bool)
+    bad[250:260] = True
+    out, xs = np.empty(n), np.empty(n)
+    _kernels._local_period(diff, bad, 50.0, n, out, xs)
+    cross = [
+        c + diff[c] / (diff[c] - diff[c + 1])
+        for c in range(n - 1)
+        if not bad[c] and not bad[c + 1] and (diff[c] > 0) != (diff[c + 1] > 0)
+    ]
+    m = len(cross)
+    want = np.full(n, 50.0)
+    for c in range(n):
+        j = sum(1 for v in cross if v <= c)  # crossings cross[j-1] <= c < cross[j]
+        if 1 <= j < m:
+            lo, hi = max(j - 2, 0), min(j + 1, m - 1)
+            want[c] = 2.0 * (cross[hi] - cross[lo]) / (hi - lo)
+    np.testing.assert_array_equal(out, want)
+    # the chirp's period at x: 2π / φ'(x) = (40 + 0.05 x)² / 40, 62.5 px at x = 200
+    assert out[200] == pytest.approx(62.5, rel=0.05)
+
+
+def test_column_jumps_in_blocks_and_seams():
+    """Jump marks within blocks of rows plus :func:`seam_jump_flags` = one pass down the columns.
+
+    Invalid runs span whole blocks in some columns (the pair straddles several
+    seams), and jumps sit at seams and inside blocks.
+    """
+    rng = np.random.default_rng(2)
+    n_rows, n, n_blocks = 90, 40, 7
+    coord = np.cumsum(rng.normal(0.0, 0.3, (n_rows, n)), axis=0)
+    coord[rng.random((n_rows, n)) < 0.05] += 20.0  # single-pixel jumps
+    coord[38:, 5] += 30.0  # a jump at a seam row (38 = 3·90 // 7)
+    valid = rng.random((n_rows, n)) > 0.3
+    valid[10:70, 7] = False  # invalid across several blocks
+    valid[:, 8] = False
+    valid[36:40, 5] = True
+    coord[~valid] = np.nan
+    want = np.zeros((n_rows, n), np.uint8)
+    _kernels.row_jump_flags(coord, valid, 4.0, want)
+    got = np.zeros((n_rows, n), np.uint8)
+    for b in range(n_blocks):
+        r0, r1 = b * n_rows // n_blocks, (b + 1) * n_rows // n_blocks
+        part = np.zeros((r1 - r0, n), np.uint8)
+        _kernels.row_jump_flags(coord[r0:r1].copy(), valid[r0:r1].copy(), 4.0, part)
+        got[r0:r1] = part
+    _kernels.seam_jump_flags(coord, valid, 4.0, got, n_blocks)
+    np.testing.assert_array_equal(got, want)
+    assert want.sum() > 100 and want[37, 5] == want[38, 5] == 1
+
+
+def test_seed_phase_from_coordinate(seed_patterns):
+    """Seed `phase` (from `projector_px` on access) is the unwrapped Eq. 6 phase of the 2^0 period.
+
+    Truth: the wrapped phase the decoder measured (Eq. 6) differs from it by
+    whole turns; the stripe code k puts stripe k around phase π(k − 1).
+    """
+    cap = _capture("face", seed_patterns)
+    res = decode(cap.captures, seed_patterns, full_scale=FS12)
+    ok = res.valid & ~res.hazard
+    phase = res.phase
+    assert phase is res.phase  # computed once
+    assert np.array_equal(np.isnan(phase), ~res.valid)
+    turns = (phase[ok] - res.wrapped_phase[ok]) / (2 * np.pi)
+    assert np.max(np.abs(turns - np.rint(turns))) < 1e-6  # float32 wrapped phase
+    k = res.code[ok]
+    assert np.max(np.abs(phase[ok] - np.pi * (k - 1.0))) <= np.pi + 1e-9

@@ -34,9 +34,10 @@ FFT keeps a depth edge from spreading beyond half a period. P is the strongest
 peak of the ``2^0 − anti-phase`` row spectra (24 rows) unless `lowpass` gives it.
 
 The seed decoder runs as compiled passes over blocks of rows
-(:mod:`lumiform.structured._kernels`, numba, two threads): one decodes, one
-marks coordinate jumps down the columns, one invalidates near them, erodes by
-the filter reach and, with ``model=``, computes the Eq. 4 height. Pixels whose filter
+(:mod:`lumiform.structured._kernels`, numba, two threads): one decodes, marks
+coordinate jumps down the columns and, with ``model=``, computes the Eq. 4
+height; a short serial pass adds the jumps across the blocks' seams; the last
+invalidates near the jumps and erodes by the filter reach. Pixels whose filter
 support reaches a saturated or dark pixel, and pixels near a jump of the
 decoded coordinate larger than `jump_px` (a depth edge: the filter and the
 camera mix both sides; or a wrong stripe order) are invalid.
@@ -76,7 +77,10 @@ class DecodeResult:
     wrapped_phase : numpy.ndarray or None, shape (H, W)
         Seed: Eq. 6 phase of the ``2^0`` period; phase: finest period. Radians.
     phase : numpy.ndarray or None, shape (H, W)
-        Unwrapped (absolute) phase, radians, NaN where invalid.
+        Unwrapped (absolute) phase, radians, NaN where invalid. Seed: computed
+        from `projector_px` on first access, ``π (u + ½) / s − 3π/2`` (``s`` the
+        stripe width in projector px; the decoder's own value to ~1e-13 rad),
+        so a decode does not write another full-size float64 map.
     modulation : numpy.ndarray, shape (H, W)
         Quality: modulation ``B`` (seed Eq. 5; phase: smallest over periods;
         Gray: half the second-smallest ``|pattern − inverse|`` of each axis), in
@@ -102,7 +106,7 @@ class DecodeResult:
     projector_px: np.ndarray
     code: np.ndarray
     wrapped_phase: np.ndarray | None
-    phase: np.ndarray | None
+    _phase: np.ndarray | None
     modulation: np.ndarray
     average: np.ndarray
     valid: np.ndarray
@@ -113,6 +117,17 @@ class DecodeResult:
     scheme: str
     axis: str
     height_mm: np.ndarray | None = None
+    # seed: (scale, offset) of phase = (projector_px + ½)·scale − offset
+    _phase_from_px: tuple[float, float] | None = None
+
+    @property
+    def phase(self) -> np.ndarray | None:
+        """Unwrapped (absolute) phase, radians, NaN where invalid (see the class notes)."""
+        if self._phase is None and self._phase_from_px is not None:
+            scale, offset = self._phase_from_px
+            phase = (self.projector_px + 0.5) * scale - offset
+            object.__setattr__(self, "_phase", phase)  # computed once, then kept
+        return self._phase
 
 
 def _frames(captures: Any, patterns: PatternSet) -> np.ndarray:
@@ -239,7 +254,6 @@ def _decode_seed(
         "coord": np.empty(shape, np.float64),
         "code": np.empty(shape, np.int32),
         "wrapped": np.empty(shape, np.float32),
-        "phase": np.empty(shape, np.float64),
         "modulation": np.empty(shape, np.float32),
         "average": np.empty(shape, np.float32),
         "valid": np.empty(shape, bool),
@@ -249,6 +263,16 @@ def _decode_seed(
         "hazard": np.empty(shape, bool),
     }
     jump = float(ps.stripe_px or 0.0) / 2.0 if jump_px is None else float(jump_px)
+    # jumps across the rows (camera blur mixes two depths there) are marked in
+    # the decoding pass within each block of rows, then across the block seams;
+    # Eq. 4 when a model is given, in the same pass
+    n_blocks = min(shape[0], 64)
+    flags = np.empty(shape, np.uint8) if jump > 0 else np.empty((1, 1), np.uint8)
+    with_height = model is not None
+    out["height"] = np.empty(shape if with_height else (1, 1), np.float64)
+    m = model if model is not None else ReferencePlaneModel(1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
+    params = [m.L_mm, m.t_mm, m.d_mm, m.proj_origin_px, m.proj_pitch_mm]
+    params += [m.cam_origin_px, m.cam_pitch_mm]
     _kernels.seed_rows(
         arr,
         idx,
@@ -266,7 +290,6 @@ def _decode_seed(
         out["coord"],
         out["code"],
         out["wrapped"],
-        out["phase"],
         out["modulation"],
         out["average"],
         out["valid"],
@@ -274,39 +297,32 @@ def _decode_seed(
         out["dark"],
         out["boundaries"],
         out["hazard"],
+        n_blocks,
+        flags,
+        with_height,
+        tuple(float(v) for v in params),
+        (m.axis == "x") == (cam_axis == "x"),
+        out["height"],
     )
-    # jumps across the rows (camera blur mixes two depths there), then the erosion
-    # by the filter reach (an invalid pixel may be another surface: the filter
-    # mixed it in), and Eq. 4 when a model is given: one more pass over the rows
-    flags = np.empty(shape, np.uint8) if jump > 0 else np.empty((1, 1), np.uint8)
     if jump > 0:
-        _kernels.row_jump_flags(out["coord"], out["valid"], jump, flags)
+        _kernels.seam_jump_flags(out["coord"], out["valid"], jump, flags, n_blocks)
+    # then the erosion by the filter reach (an invalid pixel may be another
+    # surface: the filter mixed it in): one more pass over the rows
     reach = int(np.ceil(0.5 * (period / 3.0 + period / 5.0))) if period > 0 else 0
-    with_height = model is not None
-    out["height"] = np.empty(shape if with_height else (1, 1), np.float64)
-    m = model if model is not None else ReferencePlaneModel(1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0)
     _kernels.finish_rows(
         out["coord"],
         out["valid"],
         out["code"],
-        out["phase"],
         flags,
         jump > 0,
         2,
         reach,
         with_height,
-        float(m.L_mm),
-        float(m.t_mm),
-        float(m.d_mm),
-        float(m.proj_origin_px),
-        float(m.proj_pitch_mm),
-        float(m.cam_origin_px),
-        float(m.cam_pitch_mm),
-        (m.axis == "x") == (cam_axis == "x"),
         out["height"],
     )
     if not with_height:
         out["height"] = None
+    out["phase"] = None  # from the coordinate, on access (DecodeResult.phase)
     return out
 
 
@@ -575,11 +591,12 @@ def decode(
         coord = np.where(valid, out["coord"], np.nan)
         code = np.where(valid, out["code"], -1).astype(np.int32)
         phase = None if out["phase"] is None else np.where(valid, out["phase"], np.nan)
+    stripe = float(patterns.stripe_px or 0.0)
     return DecodeResult(
         projector_px=coord,
         code=code,
         wrapped_phase=out["wrapped"],
-        phase=phase,
+        _phase=phase,
         modulation=out["modulation"],
         average=out["average"],
         valid=valid,
@@ -590,4 +607,5 @@ def decode(
         scheme=scheme,
         axis=patterns.axis,
         height_mm=out.get("height"),
+        _phase_from_px=(np.pi / stripe, 1.5 * np.pi) if scheme == "seed" else None,
     )
