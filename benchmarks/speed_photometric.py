@@ -8,7 +8,10 @@ Lambertian surface (a shallow bump field, every pixel lit by every light) imaged
 lights 35° off the optical axis, float32 images with a little noise. Data generation is
 outside the timing. Each stage is timed as the median over repeats; the *memory floor*
 is one ``np.einsum("khw,k->hw", stack, w)`` pass over the same stack, timed in the same
-run, and every stage is also printed as a multiple of it. Nothing is stored.
+run, and every stage is also printed as a multiple of it. The two ratio targets are
+judged on alternating rounds (floor, ls, robust, back to back, 15 rounds; the median of
+the per-round ratios), as the shared machine's speed drifts between the table's stages;
+the table's ratio is printed beside it. Nothing is stored.
 
 Targets (issue 3, item 5) on the 2-core reference machine: ``ls`` solve within 3× the
 floor; the whole 4-image reconstruction (``ls`` + ``dct``) under 66 ms (twice as fast as
@@ -31,6 +34,7 @@ WIDTH, HEIGHT = 1296, 966
 REPEATS = 21
 ROBUST_REPEATS = 11
 SLOW_REPEATS = 5  # the sparse Poisson solve: about a second each
+ROUNDS = 15  # alternating rounds of floor, ls and robust for the ratio targets
 WHOLE_TARGET_MS = 66.0
 LS_FLOOR_TARGET = 3.0
 ROBUST_LS_TARGET = 10.0
@@ -44,6 +48,23 @@ def median_ms(fn: Callable[[], object], repeat: int = REPEATS) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
+
+
+def alternating_ms(fns: list[Callable[[], object]], rounds: int = ROUNDS) -> np.ndarray:
+    """Times (ms) of `fns` called in turn, round after round: shape (rounds, len(fns)).
+
+    The ratios of the targets are taken within each round (one call of each, back to
+    back), so a slow spell of the shared machine slows both sides of a ratio alike.
+    """
+    for fn in fns:
+        fn()  # warm-up
+    times = np.empty((rounds, len(fns)))
+    for r in range(rounds):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[r, i] = 1e3 * (time.perf_counter() - t0)
+    return times
 
 
 def lights(k: int, tilt_deg: float = 35.0) -> np.ndarray:
@@ -110,17 +131,23 @@ def main() -> None:
             ms[name] = floor if rep == 0 else median_ms(fn, rep)
             table.add_row(str(k), name, f"{ms[name]:.1f}", f"{ms[name] / floor:.1f}")
         table.add_section()
-        ratio = ms["solve ls"] / floor
+        # the ratio targets from alternating rounds (median of the per-round ratios)
+        t = alternating_ms([fn for name, fn, _ in rows[:3]])
+        ratio = float(np.median(t[:, 1] / t[:, 0]))
         verdicts.append(
             (
                 f"K={k}: ls solve ≤ {LS_FLOOR_TARGET:g}× floor",
                 ratio <= LS_FLOOR_TARGET,
-                f"{ratio:.2f}×",
+                f"{ratio:.2f}× (table: {ms['solve ls'] / floor:.2f}×)",
             )
         )
-        rob = ms["solve robust"] / ms["solve ls"]
+        rob = float(np.median(t[:, 2] / t[:, 1]))
         verdicts.append(
-            (f"K={k}: robust ≤ {ROBUST_LS_TARGET:g}× ls", rob <= ROBUST_LS_TARGET, f"{rob:.1f}×")
+            (
+                f"K={k}: robust ≤ {ROBUST_LS_TARGET:g}× ls",
+                rob <= ROBUST_LS_TARGET,
+                f"{rob:.1f}× (table: {ms['solve robust'] / ms['solve ls']:.1f}×)",
+            )
         )
         if k == 4:
             whole = ms["whole: solve ls + integrate dct"]

@@ -527,14 +527,6 @@ def _ranks(h, rank):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _norm3(G, out):
-    """``out = ‖G‖`` per pixel of `G` (3, n)."""
-    G0, G1, G2 = G[0], G[1], G[2]
-    for p in range(out.shape[0]):
-        out[p] = np.sqrt(G0[p] * G0[p] + G1[p] * G1[p] + G2[p] * G2[p])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def _dot3(lx, ly, lz, X, out):
     """``out = (lx, ly, lz) · X`` per pixel of `X` (3, n)."""
     X0, X1, X2 = X[0], X[1], X[2]
@@ -545,9 +537,10 @@ def _dot3(lx, ly, lz, X, out):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _fit_state(G, dirs, rho, pred):
     """``rho = ‖G‖`` (NaN where not finite and > 0: no usable fit), ``pred[k] = l_k · G``."""
-    _norm3(G, rho)
+    G0, G1, G2 = G[0], G[1], G[2]
     for p in range(rho.shape[0]):
-        rho[p] = rho[p] if (rho[p] > 0) & ((rho[p] - rho[p]) == 0) else np.nan
+        r = np.sqrt(G0[p] * G0[p] + G1[p] * G1[p] + G2[p] * G2[p])
+        rho[p] = r if (r > 0) & ((r - r) == 0) else np.nan
     for k in range(dirs.shape[0]):
         _dot3(dirs[k, 0], dirs[k, 1], dirs[k, 2], G, pred[k])
 
@@ -791,8 +784,12 @@ def _robust_block(
             for p in range(n):
                 now = (diff[p] == 0) & (change[p] <= tol * size[p])
                 settled[p] = now if take[p] else settled[p]
-                moved[taken] = p
                 taken += take[p]
+            if not weighted:  # the moved pixels (only re-tests with 0/1 weights use them)
+                j = 0
+                for p in range(n):
+                    moved[j] = p
+                    j += take[p]
             n_moved = taken
             if taken == n:
                 # every pixel takes its new fit (the usual case): swap the buffers
