@@ -8,10 +8,10 @@ Lambertian surface (a shallow bump field, every pixel lit by every light) imaged
 lights 35° off the optical axis, float32 images with a little noise. Data generation is
 outside the timing. Each stage is timed as the median over repeats; the *memory floor*
 is one ``np.einsum("khw,k->hw", stack, w)`` pass over the same stack, timed in the same
-run, and every stage is also printed as a multiple of it. The two ratio targets are
-judged on alternating rounds (floor, ls, robust, back to back, 15 rounds; the median of
-the per-round ratios), as the shared machine's speed drifts between the table's stages;
-the table's ratio is printed beside it. Nothing is stored.
+run, and every stage is also printed as a multiple of it. The two ratio targets must
+hold both on the table's medians and on alternating rounds (floor, ls, robust, back to
+back, 15 rounds; the median of the per-round ratios), as the shared machine's speed
+drifts between the table's stages. Nothing is stored.
 
 Targets (issue 3, item 5) on the 2-core reference machine: ``ls`` solve within 3× the
 floor; the whole 4-image reconstruction (``ls`` + ``dct``) under 66 ms (twice as fast as
@@ -131,22 +131,25 @@ def main() -> None:
             ms[name] = floor if rep == 0 else median_ms(fn, rep)
             table.add_row(str(k), name, f"{ms[name]:.1f}", f"{ms[name] / floor:.1f}")
         table.add_section()
-        # the ratio targets from alternating rounds (median of the per-round ratios)
+        # the ratio targets: met on the table's medians and on alternating rounds
+        # (the median of the per-round ratios) both
         t = alternating_ms([fn for name, fn, _ in rows[:3]])
-        ratio = float(np.median(t[:, 1] / t[:, 0]))
+        ratio = ms["solve ls"] / floor
+        alt = float(np.median(t[:, 1] / t[:, 0]))
         verdicts.append(
             (
                 f"K={k}: ls solve ≤ {LS_FLOOR_TARGET:g}× floor",
-                ratio <= LS_FLOOR_TARGET,
-                f"{ratio:.2f}× (table: {ms['solve ls'] / floor:.2f}×)",
+                max(ratio, alt) <= LS_FLOOR_TARGET,
+                f"{ratio:.2f}× (alternating rounds: {alt:.2f}×)",
             )
         )
-        rob = float(np.median(t[:, 2] / t[:, 1]))
+        rob = ms["solve robust"] / ms["solve ls"]
+        alt = float(np.median(t[:, 2] / t[:, 1]))
         verdicts.append(
             (
                 f"K={k}: robust ≤ {ROBUST_LS_TARGET:g}× ls",
-                rob <= ROBUST_LS_TARGET,
-                f"{rob:.1f}× (table: {ms['solve robust'] / ms['solve ls']:.1f}×)",
+                max(rob, alt) <= ROBUST_LS_TARGET,
+                f"{rob:.1f}× (alternating rounds: {alt:.1f}×)",
             )
         )
         if k == 4:
