@@ -295,3 +295,48 @@ def test_dask_cluster_runs_the_same_work(parts, broken, tmp_path, monkeypatch):
         run_batch(broken, broken / "recipe.toml", scheduler="tcp://127.0.0.1:9")
     with pytest.raises(InputError, match="not a Dask scheduler address"):
         run_batch(broken, broken / "recipe.toml", scheduler="localhost")
+
+
+def test_reports_written_by_the_workers(broken, parts, tmp_path, capsys):
+    """`inspect-batch --report DIR`: every inspected part gets its own HTML report
+    (written by the worker process that holds its maps; its verdict on the page), the
+    broken input none; the JSON lists each page."""
+    _folder, truth = parts
+    pages = tmp_path / "reports"
+    code = main(
+        ["inspect-batch", str(broken), "--recipe", str(broken / "recipe.toml"), "--workers", "2",
+         "--no-store", "--report", str(pages), "--json"]
+    )  # fmt: skip
+    assert code == 2  # the broken TIFF
+    items = {i["part_id"]: i for i in json.loads(capsys.readouterr().out)["items"]}
+    for name in NAMES:
+        page = pages / f"{name}.html"
+        assert items[name]["report_path"] == str(page)
+        html = page.read_text(encoding="utf-8")
+        assert truth[name].verdict in html and name[:3] in html
+        assert (pages / f"{name}_figures").is_dir()
+    assert items["p04.tiff"]["report_path"] is None
+    assert sorted(p.name for p in pages.glob("*.html")) == [f"{n}.html" for n in NAMES]
+
+
+def test_a_report_that_cannot_be_written_is_an_error_naming_the_verdict(
+    parts, tmp_path, monkeypatch
+):
+    """The part was inspected, its report was not: the item is an ERROR that says the
+    verdict and why, never a PASS whose report is missing; a --report path that is a
+    file fails before any work."""
+    folder, _truth = parts
+    import lumiform.io.report as report_mod
+
+    def full_disk(path, *args, **kwargs):
+        raise InputError(f"cannot write {path}: No space left on device.")
+
+    monkeypatch.setattr(report_mod, "write_report", full_disk)
+    batch = run_batch(folder, folder / "recipe.toml", workers=1, report_dir=tmp_path / "r")
+    assert [i.status for i in batch.items] == ["ERROR"] * 4
+    assert batch.items[0].error.startswith("inspected (PASS) but cannot write")
+    assert batch.items[1].error.startswith("inspected (FAIL) but cannot write")
+    assert all(i.report_path is None and i.result is None for i in batch.items)
+    (tmp_path / "a-file").write_text("x")
+    with pytest.raises(InputError, match="not a folder; choose another --report"):
+        run_batch(folder, folder / "recipe.toml", workers=1, report_dir=tmp_path / "a-file")

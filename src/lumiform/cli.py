@@ -598,6 +598,13 @@ def inspect_batch(
     out: Annotated[
         Path | None, typer.Option("--out", help="Write <part>.json per part and batch.json.")
     ] = None,
+    report: Annotated[
+        Path | None,
+        typer.Option(
+            "--report",
+            help="Write each part's HTML report, <part>.html with its figures, into this folder.",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the batch report as JSON.")] = (
         False
     ),
@@ -635,32 +642,34 @@ def inspect_batch(
             if item.status == "ERROR":
                 bar.console.print(f"[red]error[/] {item.part_id}: {item.error}", highlight=False)
 
-        report = run_batch(
+        batch = run_batch(
             folder,
             recipe,
             workers=workers,
             scheduler=scheduler,
             store=db,
             out_dir=out,
+            report_dir=report,
             progress=step,
         )
         where = None if db is None else db.location
     if as_json:
-        out_console.print_json(json.dumps(report.to_dict(), allow_nan=False))
-        raise typer.Exit(report.exit_code)
-    view = Table(title=f"{len(report.items)} part(s) — {recipe.name}")
+        out_console.print_json(json.dumps(batch.to_dict(), allow_nan=False))
+        raise typer.Exit(batch.exit_code)
+    view = Table(title=f"{len(batch.items)} part(s) — {recipe.name}")
     view.add_column("Part")
     view.add_column("Verdict")
     view.add_column("Reason")
-    for item in report.items:
+    for item in batch.items:
         colour = {"PASS": "green", "FAIL": "red"}.get(item.status, "yellow")
         reason = item.error or "; ".join(item.result.reasons if item.result else [])
         view.add_row(item.part_id, f"[{colour}]{item.status}[/]", reason)
     out_console.print(view)
-    counts = ", ".join(f"{report.count(s)} {s}" for s in ("PASS", "FAIL", "ERROR"))
+    counts = ", ".join(f"{batch.count(s)} {s}" for s in ("PASS", "FAIL", "ERROR"))
     stored = "" if where is None else f"; recorded in {where}"
-    out_console.print(f"{counts} in {report.elapsed_s:.1f} s ({report.workers}){stored}")
-    raise typer.Exit(report.exit_code)
+    pages = "" if report is None else f"; reports in {report}"
+    out_console.print(f"{counts} in {batch.elapsed_s:.1f} s ({batch.workers}){stored}{pages}")
+    raise typer.Exit(batch.exit_code)
 
 
 @app.command()

@@ -32,6 +32,7 @@ workers are started by ``forkserver`` (``spawn`` where there is none), never by
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
 import os
@@ -106,6 +107,8 @@ class BatchItem:
         Its row in the results store.
     json_path : str or None
         Its result file in the output folder.
+    report_path : str or None
+        Its HTML report (``run_batch(..., report_dir=)``).
     """
 
     source: str
@@ -117,6 +120,7 @@ class BatchItem:
     elapsed_s: float = 0.0
     row_id: int | None = None
     json_path: str | None = None
+    report_path: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Everything but the result itself (``verdict`` and reasons instead)."""
@@ -129,6 +133,7 @@ class BatchItem:
             "elapsed_s": self.elapsed_s,
             "row_id": self.row_id,
             "json_path": self.json_path,
+            "report_path": self.report_path,
         }
 
 
@@ -317,13 +322,18 @@ def inspect_source(
     return result, hm, scan
 
 
-def _inspect_task(source: str, recipe_path: str) -> BatchItem:
-    """Inspect one input in a worker; never raises (an error becomes an ERROR item)."""
+def _inspect_task(source: str, recipe_path: str, report_dir: str | None = None) -> BatchItem:
+    """Inspect one input in a worker; never raises (an error becomes an ERROR item).
+
+    With `report_dir`, the worker also writes the item's HTML report there
+    (``<part>.html``, from the maps it holds); a report that cannot be written
+    makes the item an ERROR that names the verdict.
+    """
     start = time.perf_counter()
     part_id = Path(source).name
     try:
         recipe = read_recipe(recipe_path)
-        result, _hm, _scan = inspect_source(source, recipe)
+        result, hm, scan = inspect_source(source, recipe)
     except LumiformError as err:
         return BatchItem(
             source, part_id, "ERROR", error=str(err), elapsed_s=time.perf_counter() - start
@@ -337,13 +347,27 @@ def _inspect_task(source: str, recipe_path: str) -> BatchItem:
             detail=traceback.format_exc(),
             elapsed_s=time.perf_counter() - start,
         )
-    return BatchItem(
+    item = BatchItem(
         source,
         part_id,
         result.verdict,
         result=replace(result, comparison=None),  # the maps stay in the worker
         elapsed_s=time.perf_counter() - start,
     )
+    if report_dir is None:
+        return item
+    from lumiform.io.report import write_report
+
+    page = Path(report_dir) / f"{part_id}.html"
+    try:
+        write_report(
+            page, result, heightmap=hm, recipe=recipe, rig=None if scan is None else scan.meta
+        )
+    except LumiformError as err:
+        return replace(
+            item, status="ERROR", error=f"inspected ({result.verdict}) but {err}", result=None
+        )
+    return replace(item, report_path=str(page), elapsed_s=time.perf_counter() - start)
 
 
 # ---------------------------------------------------------------------- executors
@@ -417,7 +441,9 @@ def _local(
             yield BatchItem(source, Path(source).name, "ERROR", error=_DIED)
 
 
-def _dask(sources: list[str], recipe_path: str, scheduler: str) -> Iterator[BatchItem]:
+def _dask(
+    sources: list[str], recipe_path: str, scheduler: str, report_dir: str | None = None
+) -> Iterator[BatchItem]:
     """Items as they finish, from the workers of the Dask cluster at `scheduler`."""
     try:
         import distributed
@@ -442,7 +468,9 @@ def _dask(sources: list[str], recipe_path: str, scheduler: str) -> Iterator[Batc
             "(`dask scheduler`, then `dask worker <address>` on each machine) or fix the address."
         ) from None
     with client:
-        futures = client.map(_inspect_task, sources, recipe_path=recipe_path, pure=False)
+        futures = client.map(
+            _inspect_task, sources, recipe_path=recipe_path, report_dir=report_dir, pure=False
+        )
         by_key = {f.key: s for f, s in zip(futures, sources, strict=True)}
         for future in distributed.as_completed(futures, loop=client.loop):
             try:
@@ -478,6 +506,18 @@ def _record(item: BatchItem, store: Store | None, out_dir: Path | None) -> Batch
     return item
 
 
+def _output_folder(folder: str | os.PathLike[str], option: str) -> Path:
+    """`folder`, created if missing; an InputError naming `option` if it cannot be."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a folder; choose another {option}.")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the output folder {out}: {err.strerror}.") from None
+    return out
+
+
 def run_batch(
     folder: str | os.PathLike[str],
     recipe: str | os.PathLike[str],
@@ -487,6 +527,7 @@ def run_batch(
     scheduler: str | None = None,
     store: Store | None = None,
     out_dir: str | os.PathLike[str] | None = None,
+    report_dir: str | os.PathLike[str] | None = None,
     progress: Callable[[BatchItem, int, int], None] | None = None,
 ) -> BatchReport:
     """Inspect every scan folder and height map in `folder` against `recipe`.
@@ -508,6 +549,10 @@ def run_batch(
         from this process only, one transaction per item as it finishes.
     out_dir : str or os.PathLike, optional
         Writes ``<part>.json`` per inspected item and ``batch.json`` (the report).
+    report_dir : str or os.PathLike, optional
+        Writes each inspected item's HTML report, ``<part>.html`` with its
+        figures folder (:func:`lumiform.io.report.write_report`), from the worker
+        that holds its maps (with `scheduler`: a folder every worker can write).
     progress : callable, optional
         ``progress(item, done, total)`` after each item (in this process).
 
@@ -549,22 +594,17 @@ def run_batch(
         or workers < 1
     ):
         raise InputError(f"`workers` must be a whole number >= 1; got {workers!r}.")
-    out = None if out_dir is None else Path(out_dir)
-    if out is not None:
-        if out.exists() and not out.is_dir():
-            raise InputError(f"{out} exists and is not a folder; choose another --out.")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise InputError(f"cannot create the output folder {out}: {err.strerror}.") from None
+    out = None if out_dir is None else _output_folder(out_dir, "--out")
+    pages = None if report_dir is None else str(_output_folder(report_dir, "--report").resolve())
     start = time.perf_counter()
     if scheduler is not None:
         where = f"dask {scheduler}"
-        stream = _dask(sources, str(recipe_path), scheduler)
+        stream = _dask(sources, str(recipe_path), scheduler, pages)
     else:
         n = min(int(workers or os.cpu_count() or 1), len(sources))
         where = "in process" if n == 1 else f"{n} processes"
-        stream = _local(sources, str(recipe_path), n)
+        task = None if pages is None else functools.partial(_inspect_task, report_dir=pages)
+        stream = _local(sources, str(recipe_path), n, task=task)
     done: dict[str, BatchItem] = {}
     for item in stream:
         item = _record(item, store, out)
