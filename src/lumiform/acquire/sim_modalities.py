@@ -31,13 +31,11 @@ from typing import Any
 import numpy as np
 
 from lumiform._checks import check_choice
-from lumiform.acquire.protocols import TRIGGER_MODES, Frame
+from lumiform.acquire.protocols import Frame
 from lumiform.acquire.simulated import (
-    EXPOSURE_RANGE_US,
-    GAIN_RANGE_DB,
     Fault,
+    SimulatedCameraBase,
     SimulatedProjector,
-    _check_range,
 )
 from lumiform.errors import DeviceError, InputError
 from lumiform.sim import OrthographicCamera, get_part
@@ -432,7 +430,7 @@ class SimulatedSLProjector(SimulatedProjector):
         self.scene.other = None if index >= 0 else arr.copy()
 
 
-class SimulatedFrameCamera:
+class SimulatedFrameCamera(SimulatedCameraBase):
     """A camera imaging an SL or colour-ring scene (implements ``Camera``).
 
     Software trigger (the default) or free run: each trigger exposes the
@@ -459,86 +457,25 @@ class SimulatedFrameCamera:
         pixel_format: str | None = None,
         trigger_mode: str = "software",
     ) -> None:
-        self.name = "simulated"
-        self.scene = scene
         self._channels = 3 if isinstance(scene, SimulatedRingScene) else 1
-        self._cond = threading.Condition()
-        self._queue: list[tuple[float, Frame]] = []
-        self._counter = 0
-        self._armed = False
-        self._open = False
-        self.exposure_us = exposure_us
-        self.gain_db = gain_db
-        formats = _PIXEL_FORMATS[self._channels][scene.camera.bit_depth]
-        self.pixel_format = pixel_format or formats[0]
-        self.trigger_mode = trigger_mode
+        self.pixel_formats = _PIXEL_FORMATS[self._channels][scene.camera.bit_depth]
+        self.model = "simulated orthographic" + (" colour" if self._channels == 3 else "")
+        super().__init__(
+            scene,
+            exposure_us=exposure_us,
+            gain_db=gain_db,
+            pixel_format=pixel_format,
+            trigger_mode=trigger_mode,
+        )
 
-    @property
-    def exposure_us(self) -> float:
-        """Exposure time in µs."""
-        return self._exposure_us
-
-    @exposure_us.setter
-    def exposure_us(self, value: float) -> None:
-        self._exposure_us = _check_range(value, EXPOSURE_RANGE_US, "exposure_us", "camera")
-
-    @property
-    def gain_db(self) -> float:
-        """Analogue gain in dB."""
-        return self._gain_db
-
-    @gain_db.setter
-    def gain_db(self, value: float) -> None:
-        self._gain_db = _check_range(value, GAIN_RANGE_DB, "gain_db", "camera")
-
-    @property
-    def pixel_format(self) -> str:
-        """GenICam pixel format name."""
-        return self._pixel_format
-
-    @pixel_format.setter
-    def pixel_format(self, value: str) -> None:
-        formats = _PIXEL_FORMATS[self._channels][self.scene.camera.bit_depth]
-        self._pixel_format = check_choice(value, formats, "pixel_format")
-
-    @property
-    def trigger_mode(self) -> str:
-        """``"software"``, ``"hardware"`` or ``"free_run"``."""
-        return self._trigger_mode
-
-    @trigger_mode.setter
-    def trigger_mode(self, value: str) -> None:
-        self._trigger_mode = check_choice(value, TRIGGER_MODES, "trigger_mode")
-
-    def open(self) -> None:
-        """Connect (nothing to do)."""
-        self._open = True
-
-    def close(self) -> None:
-        """Disconnect."""
-        self.disarm()
-        self._open = False
-
-    def __enter__(self) -> SimulatedFrameCamera:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def sensor(self) -> OrthographicCamera:
+        """The scene's camera."""
+        return self.scene.camera
 
     def arm(self) -> None:
         """Start acquisition (a new attempt of the scene), discarding buffered frames."""
-        if not self._open:
-            raise DeviceError("camera 'simulated' is not open: call open() or use `with camera:`.")
-        with self._cond:
-            self._queue.clear()
-            self._armed = True
+        super().arm()
         self.scene.begin_sequence()
-
-    def disarm(self) -> None:
-        """Stop acquisition."""
-        with self._cond:
-            self._armed = False
 
     def _make_frame(self) -> tuple[float, Frame] | None:
         scene = self.scene
@@ -563,11 +500,7 @@ class SimulatedFrameCamera:
 
     def software_trigger(self) -> None:
         """Expose the scene's current frame now."""
-        if self.trigger_mode != "software":
-            raise DeviceError(
-                f"camera 'simulated' is in trigger_mode {self.trigger_mode!r}; set "
-                "trigger_mode = 'software' to trigger it from the program."
-            )
+        self._check_software_trigger()
         with self._cond:
             if not self._armed:
                 raise DeviceError("camera 'simulated' is not armed: call arm() first.")
@@ -578,34 +511,10 @@ class SimulatedFrameCamera:
 
     def grab(self, timeout_ms: float) -> Frame:
         """Return the next frame, or raise ``DeviceError`` after `timeout_ms`."""
-        if not self._armed:
-            raise DeviceError("camera 'simulated' is not armed: call arm() before grab().")
-        deadline = time.monotonic() + timeout_ms / 1000.0
+        self._check_armed()
         with self._cond:
             if self.trigger_mode == "free_run" and not self._queue:
                 made = self._make_frame()
                 if made is not None:
                     self._queue.append(made)
-            while True:
-                now = time.monotonic()
-                if self._queue and self._queue[0][0] <= now:
-                    return self._queue.pop(0)[1]
-                if now >= deadline:
-                    raise DeviceError(
-                        f"camera 'simulated' delivered no frame within {timeout_ms:g} ms "
-                        f"(trigger_mode {self.trigger_mode!r})."
-                    )
-                due = self._queue[0][0] if self._queue else deadline
-                self._cond.wait(max(min(due, deadline) - now, 0.0))
-
-    def describe(self) -> dict[str, Any]:
-        """The ``[camera]`` table."""
-        cam = self.scene.camera
-        return {
-            "model": "simulated orthographic" + (" colour" if self._channels == 3 else ""),
-            "resolution_px": [cam.width_px, cam.height_px],
-            "pixel_size_mm": list(cam.pixel_size_mm),
-            "bit_depth": cam.bit_depth,
-            "full_well_e": cam.full_well_e,
-            "read_noise_e": cam.read_noise_e,
-        }
+            return self._next_queued(timeout_ms)

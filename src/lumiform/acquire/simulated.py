@@ -25,7 +25,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -232,7 +232,175 @@ def _check_range(value: float, bounds: tuple[float, float], name: str, device: s
     return number
 
 
-class SimulatedCamera:
+class SimulatedCameraBase:
+    """What the simulated cameras share: settings, life cycle, the frame queue.
+
+    A subclass sets :attr:`pixel_formats` and :attr:`model` (for :meth:`describe`)
+    before calling ``__init__``'s settings, gives the sensor model as
+    :meth:`sensor` and makes its frames (``_queue`` holds ``(due time, Frame)``
+    pairs, guarded by ``_cond``).
+
+    Parameters
+    ----------
+    scene
+        What it sees.
+    exposure_us, gain_db : float
+        Recorded and range-checked (:data:`EXPOSURE_RANGE_US`,
+        :data:`GAIN_RANGE_DB`); the brightness comes from the scene, so
+        captures match the simulation.
+    pixel_format : str, optional
+        One of :attr:`pixel_formats` (default the first).
+    trigger_mode : str
+        One of :data:`TRIGGER_MODES`.
+    """
+
+    #: The pixel formats this camera offers (GenICam names; set by the subclass).
+    pixel_formats: tuple[str, ...] = ()
+    #: The ``model`` entry of :meth:`describe`.
+    model = "simulated orthographic"
+
+    def __init__(
+        self,
+        scene: Any,
+        *,
+        exposure_us: float,
+        gain_db: float,
+        pixel_format: str | None,
+        trigger_mode: str,
+    ) -> None:
+        self.name = "simulated"
+        self.scene = scene
+        self._cond = threading.Condition()
+        self._queue: list[tuple[float, Frame]] = []
+        self._counter = 0
+        self._armed = False
+        self._open = False
+        self.exposure_us = exposure_us
+        self.gain_db = gain_db
+        self.pixel_format = pixel_format or self.pixel_formats[0]
+        self.trigger_mode = trigger_mode
+
+    def sensor(self) -> Any:
+        """The simulated sensor (resolution, pixel size, bit depth, noise)."""
+        raise NotImplementedError
+
+    # settings -------------------------------------------------------------
+    @property
+    def exposure_us(self) -> float:
+        """Exposure time in µs."""
+        return self._exposure_us
+
+    @exposure_us.setter
+    def exposure_us(self, value: float) -> None:
+        self._exposure_us = _check_range(value, EXPOSURE_RANGE_US, "exposure_us", "camera")
+
+    @property
+    def gain_db(self) -> float:
+        """Analogue gain in dB."""
+        return self._gain_db
+
+    @gain_db.setter
+    def gain_db(self, value: float) -> None:
+        self._gain_db = _check_range(value, GAIN_RANGE_DB, "gain_db", "camera")
+
+    @property
+    def pixel_format(self) -> str:
+        """GenICam pixel format name."""
+        return self._pixel_format
+
+    @pixel_format.setter
+    def pixel_format(self, value: str) -> None:
+        self._pixel_format = check_choice(value, self.pixel_formats, "pixel_format")
+
+    @property
+    def trigger_mode(self) -> str:
+        """``"software"``, ``"hardware"`` or ``"free_run"``."""
+        return self._trigger_mode
+
+    @trigger_mode.setter
+    def trigger_mode(self, value: str) -> None:
+        self._trigger_mode = check_choice(value, TRIGGER_MODES, "trigger_mode")
+
+    # life cycle -----------------------------------------------------------
+    def open(self) -> None:
+        """Connect (nothing to do for the simulation)."""
+        self._open = True
+
+    def close(self) -> None:
+        """Disconnect."""
+        self.disarm()
+        self._open = False
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def arm(self) -> None:
+        """Start acquisition, discarding frames buffered before."""
+        if not self._open:
+            raise DeviceError("camera 'simulated' is not open: call open() or use `with camera:`.")
+        with self._cond:
+            self._queue.clear()
+            self._armed = True
+
+    def disarm(self) -> None:
+        """Stop acquisition."""
+        with self._cond:
+            self._armed = False
+
+    # frames ---------------------------------------------------------------
+    def _check_software_trigger(self) -> None:
+        if self.trigger_mode != "software":
+            raise DeviceError(
+                f"camera 'simulated' is in trigger_mode {self.trigger_mode!r}; set "
+                "trigger_mode = 'software' to trigger it from the program."
+            )
+
+    def _next_queued(self, timeout_ms: float) -> Frame:
+        """The first queued frame that is due, waiting up to `timeout_ms` (hold ``_cond``)."""
+        deadline = time.monotonic() + timeout_ms / 1000.0
+        while True:
+            now = time.monotonic()
+            if self._queue and self._queue[0][0] <= now:
+                return self._queue.pop(0)[1]
+            if now >= deadline:
+                raise DeviceError(
+                    f"camera 'simulated' delivered no frame within {timeout_ms:g} ms "
+                    f"(trigger_mode {self.trigger_mode!r})."
+                )
+            due = self._queue[0][0] if self._queue else deadline
+            self._cond.wait(max(min(due, deadline) - now, 0.0))
+
+    def _check_armed(self) -> None:
+        if not self._armed:
+            raise DeviceError("camera 'simulated' is not armed: call arm() before grab().")
+
+    def describe(self) -> dict[str, Any]:
+        """The ``[camera]`` table, as the simulator writes it into a scan."""
+        cam = self.sensor()
+        return {
+            "model": self.model,
+            "resolution_px": [cam.width_px, cam.height_px],
+            "pixel_size_mm": list(cam.pixel_size_mm),
+            "bit_depth": cam.bit_depth,
+            "full_well_e": cam.full_well_e,
+            "read_noise_e": cam.read_noise_e,
+        }
+
+    def settings(self) -> dict[str, Any]:
+        """Exposure, gain, pixel format and trigger mode."""
+        return {
+            "exposure_us": self.exposure_us,
+            "gain_db": self.gain_db,
+            "pixel_format": self.pixel_format,
+            "trigger_mode": self.trigger_mode,
+        }
+
+
+class SimulatedCamera(SimulatedCameraBase):
     """A camera that images a :class:`SimulatedScene` (implements ``Camera``).
 
     Parameters
@@ -261,90 +429,21 @@ class SimulatedCamera:
         pixel_format: str | None = None,
         trigger_mode: str = "hardware",
     ) -> None:
-        self.name = "simulated"
-        self.scene = scene
+        self.pixel_formats = _PIXEL_FORMATS[scene.rig.camera.bit_depth]
+        super().__init__(
+            scene,
+            exposure_us=exposure_us,
+            gain_db=gain_db,
+            pixel_format=pixel_format,
+            trigger_mode=trigger_mode,
+        )
         self.line = line or TriggerLine()
         self.line.connect(self._on_trigger)
-        self._cond = threading.Condition()
-        self._queue: list[tuple[float, Frame]] = []
-        self._counter = 0
-        self._armed = False
-        self._open = False
-        self.exposure_us = exposure_us
-        self.gain_db = gain_db
-        bits = scene.rig.camera.bit_depth
-        self.pixel_format = pixel_format or _PIXEL_FORMATS[bits][0]
-        self.trigger_mode = trigger_mode
 
-    # settings -------------------------------------------------------------
-    @property
-    def exposure_us(self) -> float:
-        """Exposure time in µs."""
-        return self._exposure_us
+    def sensor(self) -> Any:
+        """The rig's camera."""
+        return self.scene.rig.camera
 
-    @exposure_us.setter
-    def exposure_us(self, value: float) -> None:
-        self._exposure_us = _check_range(value, EXPOSURE_RANGE_US, "exposure_us", "camera")
-
-    @property
-    def gain_db(self) -> float:
-        """Analogue gain in dB."""
-        return self._gain_db
-
-    @gain_db.setter
-    def gain_db(self, value: float) -> None:
-        self._gain_db = _check_range(value, GAIN_RANGE_DB, "gain_db", "camera")
-
-    @property
-    def pixel_format(self) -> str:
-        """GenICam pixel format name."""
-        return self._pixel_format
-
-    @pixel_format.setter
-    def pixel_format(self, value: str) -> None:
-        bits = self.scene.rig.camera.bit_depth
-        self._pixel_format = check_choice(value, _PIXEL_FORMATS[bits], "pixel_format")
-
-    @property
-    def trigger_mode(self) -> str:
-        """``"software"``, ``"hardware"`` or ``"free_run"``."""
-        return self._trigger_mode
-
-    @trigger_mode.setter
-    def trigger_mode(self, value: str) -> None:
-        self._trigger_mode = check_choice(value, TRIGGER_MODES, "trigger_mode")
-
-    # life cycle -----------------------------------------------------------
-    def open(self) -> None:
-        """Connect (nothing to do for the simulation)."""
-        self._open = True
-
-    def close(self) -> None:
-        """Disconnect."""
-        self.disarm()
-        self._open = False
-
-    def __enter__(self) -> SimulatedCamera:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def arm(self) -> None:
-        """Start acquisition, discarding frames buffered before."""
-        if not self._open:
-            raise DeviceError("camera 'simulated' is not open: call open() or use `with camera:`.")
-        with self._cond:
-            self._queue.clear()
-            self._armed = True
-
-    def disarm(self) -> None:
-        """Stop acquisition."""
-        with self._cond:
-            self._armed = False
-
-    # frames ---------------------------------------------------------------
     def _make_frame(self, segment: int, timestamp_s: float) -> Frame | None:
         scene = self.scene
         if scene.fault("no_frame", segment):
@@ -377,11 +476,7 @@ class SimulatedCamera:
 
     def software_trigger(self) -> None:
         """Expose the segment lit last, now."""
-        if self.trigger_mode != "software":
-            raise DeviceError(
-                f"camera 'simulated' is in trigger_mode {self.trigger_mode!r}; set "
-                "trigger_mode = 'software' to trigger it from the program."
-            )
+        self._check_software_trigger()
         with self._cond:
             frame = self._make_frame(self.line.lit, time.monotonic())
             if frame is not None:
@@ -390,48 +485,14 @@ class SimulatedCamera:
 
     def grab(self, timeout_ms: float) -> Frame:
         """Return the next frame, or raise ``DeviceError`` after `timeout_ms`."""
-        if not self._armed:
-            raise DeviceError("camera 'simulated' is not armed: call arm() before grab().")
+        self._check_armed()
         if self.trigger_mode == "free_run":
             with self._cond:
                 frame = self._make_frame(self.line.lit, time.monotonic())
             if frame is not None:
                 return frame
-        deadline = time.monotonic() + timeout_ms / 1000.0
         with self._cond:
-            while True:
-                now = time.monotonic()
-                if self._queue and self._queue[0][0] <= now:
-                    return self._queue.pop(0)[1]
-                due = self._queue[0][0] if self._queue else deadline
-                wait = min(due, deadline) - now
-                if wait <= 0 and now >= deadline:
-                    raise DeviceError(
-                        f"camera 'simulated' delivered no frame within {timeout_ms:g} ms "
-                        f"(trigger_mode {self.trigger_mode!r})."
-                    )
-                self._cond.wait(max(wait, 0.0))
-
-    def describe(self) -> dict[str, Any]:
-        """The ``[camera]`` table, as :func:`lumiform.sim.simulate_ps_scan` writes it."""
-        cam = self.scene.rig.camera
-        return {
-            "model": "simulated orthographic",
-            "resolution_px": [cam.width_px, cam.height_px],
-            "pixel_size_mm": list(cam.pixel_size_mm),
-            "bit_depth": cam.bit_depth,
-            "full_well_e": cam.full_well_e,
-            "read_noise_e": cam.read_noise_e,
-        }
-
-    def settings(self) -> dict[str, Any]:
-        """Exposure, gain, pixel format and trigger mode."""
-        return {
-            "exposure_us": self.exposure_us,
-            "gain_db": self.gain_db,
-            "pixel_format": self.pixel_format,
-            "trigger_mode": self.trigger_mode,
-        }
+            return self._next_queued(timeout_ms)
 
 
 class SimulatedLightController:
