@@ -1,4 +1,5 @@
 # One command each, on a fresh machine: `make demo` and `make test`.
+# `make test` runs ruff, mypy, the import-linter contracts (docs/architecture.md) and pytest.
 # Both create .venv and install lumiform into it on first use.
 PYTHON ?= python3
 VENV   ?= .venv
@@ -20,6 +21,7 @@ test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks examples
 	$(PY) -m ruff format --check src tests benchmarks examples
 	$(PY) -m mypy
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest
 
 test-fast: $(STAMP)

@@ -22,8 +22,8 @@ import numpy as np
 from lumiform import io as lio
 from lumiform import sim
 from lumiform._grid import grid_mm
-from lumiform.inspect.batch import run_batch
-from lumiform.io.store import open_store
+from lumiform.pipeline.batch import run_batch
+from lumiform.store import open_store
 from lumiform.types import HeightMap
 
 RECIPE = """\

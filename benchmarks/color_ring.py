@@ -12,7 +12,7 @@ camera with shot and read noise (full well 10 000 e, SNR ~70 at mid scale). The
 solvers never see those numbers: each resolution is calibrated from a rendered
 flat plate (2 mm) and sphere cap (R 8, h 6 mm) starting from the nominal design
 (20, 35, 50) / (60, 35, 15) mm (:func:`lumiform.calibrate.colorring.calibrate_ring`).
-The sector mode (three coloured lights, :mod:`lumiform.colorsectors`) is
+The sector mode (three coloured lights, :mod:`lumiform.colorring.sectors`) is
 calibrated from the same sphere.
 
 Errors, relative to the sample's height range (max − min of the true height):
@@ -48,11 +48,11 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from lumiform.calibrate.colorring import calibrate_ring
+from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
 from lumiform.colorring import ColorRingRig, solve_pixel
-from lumiform.colorring_pipeline import SIM_RIG
-from lumiform.colorring_reconstruct import reconstruct_ring
-from lumiform.colorsectors import calibrate_sectors, reconstruct_sectors
+from lumiform.colorring.reconstruct import reconstruct_ring
+from lumiform.colorring.sectors import reconstruct_sectors
+from lumiform.pipeline.ring import SIM_RIG
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
     BAYER_CROSSTALK,

@@ -287,12 +287,12 @@ def seed_table() -> Table:
     Pyramids: `lumiform.pipeline.reconstruct_ps` (lights from the simulated chrome
     sphere, LS, DCT) + `lumiform.measure.part_dimensions`. The cube's walls are
     invisible to the orthographic camera, so its height comes from the cast shadows
-    (`lumiform.shadows.heights_from_shadows`) and its width and length from the
+    (`lumiform.photometric.shadows.heights_from_shadows`) and its width and length from the
     shadow rims (the outermost lit columns/rows of the top: extent + one pixel).
     """
     from lumiform import calibrate, pipeline, sim
     from lumiform.measure import error_pct, part_dimensions
-    from lumiform.shadows import heights_from_shadows
+    from lumiform.photometric.shadows import heights_from_shadows
 
     table = Table(title="seed measurement table from the simulated ring-light rig (0.1 mm/px)")
     for column in ("part", "dimension", "measured (mm)", "true (mm)", "error %", "seed (%)"):

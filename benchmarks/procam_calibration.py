@@ -39,13 +39,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lumiform.calibrate.camera import Chessboard, detect_chessboard
+from lumiform.calibrate import Chessboard, detect_chessboard
 from lumiform.calibrate.procam import (
     calibrate_procam,
     calibrate_procam_from_corners,
     procam_report,
-    projector_corners,
 )
+from lumiform.calibrate.projector_corners import projector_corners
 from lumiform.io.procam import read_procam_captures
 from lumiform.structured import decode, make_patterns
 from lumiform.structured.procam import ReferencePlane, camera_grid, triangulate_procam

@@ -20,9 +20,17 @@ def test_submodules_load_lazily():
         "measure",
         "io",
         "pipeline",
-        "shadows",
+        "colorring",
+        "structured",
+        "store",
     ):
         assert getattr(lf, name).__name__ == f"lumiform.{name}"
+
+
+def test_moved_modules_keep_their_old_names():
+    # issue 13 moved these into the photometric package; the old names stay for one release
+    assert lf.shadows is lf.photometric.shadows
+    assert lf.nearlight is lf.photometric.nearlight
 
 
 def test_design_contract_signatures():
@@ -78,6 +86,9 @@ def test_public_names():
         "sim": {"simulate_ps_scan", "render_truth", "PARTS", "RingLight", "OrthographicCamera"},
         "types": {"HeightMap", "Scan", "PhotometricResult"},
         "structured": {"make_patterns", "decode"},
+        "colorring": {"ColorRingRig", "forward_model", "solve_fast", "reconstruct_ring"},
+        "pipeline": {"reconstruct_ps", "reconstruct_heightmap", "inspect_source", "run_demo"},
+        "store": {"open_store", "read_recipe", "Store", "write_results_csv"},
         "errors": {"LumiformError", "InputError", "CalibrationError", "DeviceError"},
     }
     for module, names in expected.items():

@@ -1,4 +1,4 @@
-"""lumiform.inspect.batch and `lumiform inspect-batch`: many parts in parallel.
+"""lumiform.pipeline.batch and `lumiform inspect-batch`: many parts in parallel.
 
 The parts are height maps of the simulator's pyramid (two good, two with a
 0.1 mm deep pocket) and one simulated scan folder; the truth is the verdict and
@@ -16,15 +16,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import lumiform.inspect.batch as batch_mod
+import lumiform.pipeline.batch as batch_mod
 from lumiform import io as lio
 from lumiform import sim
+from lumiform import store as lstore
 from lumiform._grid import grid_mm
 from lumiform.cli import main
 from lumiform.errors import InputError
 from lumiform.inspect import inspect_heightmap
-from lumiform.inspect.batch import find_inputs, run_batch
-from lumiform.io.store import open_store
+from lumiform.pipeline.batch import find_inputs, run_batch
+from lumiform.store import open_store
 from lumiform.types import HeightMap
 
 RECIPE = """\
@@ -73,7 +74,7 @@ def parts(tmp_path_factory):
     (folder / "recipe.toml").write_text(RECIPE)
     (folder / "notes.txt").write_text("not a part")
     (folder / "empty-subfolder").mkdir()
-    recipe = lio.read_recipe(folder / "recipe.toml")
+    recipe = lstore.read_recipe(folder / "recipe.toml")
     truth = {
         name: inspect_heightmap(lio.read_heightmap(folder / name), recipe, reference=ref)
         for name in NAMES
@@ -142,7 +143,7 @@ def test_processes_match_single_inspections_and_store_each_once(broken, parts, t
     written = json.loads((tmp_path / "out" / "batch.json").read_text())
     assert (written["n"], written["error"], written["exit_code"]) == (5, 1, 2)
     for name in NAMES:
-        got = lio.read_result(tmp_path / "out" / f"{name}.json")
+        got = lstore.read_result(tmp_path / "out" / f"{name}.json")
         assert got.verdict == VERDICTS[name]
     assert not (tmp_path / "out" / "p04.tiff.json").exists()
 
@@ -326,7 +327,7 @@ def test_a_report_that_cannot_be_written_is_an_error_naming_the_verdict(
     verdict and why, never a PASS whose report is missing; a --report path that is a
     file fails before any work."""
     folder, _truth = parts
-    import lumiform.io.report as report_mod
+    import lumiform.report.write as report_mod
 
     def full_disk(path, *args, **kwargs):
         raise InputError(f"cannot write {path}: No space left on device.")

@@ -10,9 +10,9 @@ from lumiform.inspect import inspect_heightmap, parse_recipe
 from lumiform.inspect.cad import render_heightmap
 from lumiform.io.cad import read_stl_triangles
 from lumiform.io.formats import write_stl
-from lumiform.io.results import read_recipe, read_reference, reference_for
 from lumiform.sim import render_truth
 from lumiform.sim.parts import Box
+from lumiform.store.files import read_recipe, read_reference, reference_for
 from lumiform.types import HeightMap
 
 pytest.importorskip("stl")

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lumiform.calibrate.camera import (
+from lumiform.calibrate import (
     DETECTORS,
     BoardDetection,
     CameraCalibration,
@@ -935,8 +935,8 @@ def test_chessboard_detection_has_no_corner_ids(synthetic_views):
 def test_charuco_calibration_survives_toml(tmp_path):
     """The board kind, marker size and dictionary are stored, so a ChArUco
     calibration reads back equal (not as a chessboard)."""
-    from lumiform.calibrate.camera import CameraCalibration, CameraIntrinsics, CharucoBoard
-    from lumiform.calibrate.camera import LensDistortion as Lens
+    from lumiform.calibrate import CameraCalibration, CameraIntrinsics, CharucoBoard
+    from lumiform.calibrate import LensDistortion as Lens
     from lumiform.io import read_camera_calibration, write_camera_calibration
 
     cam = CameraIntrinsics(800.0, 800.0, 320.0, 240.0, 640, 480, Lens(k1=-0.1))

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from lumiform import io as lio
+from lumiform import store as lstore
 from lumiform.cli import main
 
 
@@ -219,7 +220,7 @@ def test_inspect_exit_codes(tmp_path, capsys, monkeypatch):
     db = tmp_path / "results.sqlite"
     assert main(["inspect", tiff, "--recipe", str(tmp_path / "ok.toml"), "--store", str(db)]) == 0
     assert "PASS" in capsys.readouterr().out
-    with lio.ResultStore(db) as store:
+    with lstore.ResultStore(db) as store:
         assert [row.verdict for row in store.query()] == ["PASS"]
     report = tmp_path / "report.html"
     args = ["inspect", tiff, "--recipe", str(tmp_path / "bad.toml"), "--json"]
@@ -237,7 +238,7 @@ def test_inspect_exit_codes(tmp_path, capsys, monkeypatch):
     assert main(["inspect", tiff, "--recipe", str(tmp_path / "ok.toml"), "--no-store"]) == 0
     assert not default.exists()
     assert main(["inspect", tiff, "--recipe", str(tmp_path / "ok.toml")]) == 0
-    with lio.ResultStore(default) as store:
+    with lstore.ResultStore(default) as store:
         assert [(row.part_id, row.verdict) for row in store.query()] == [("p.tiff", "PASS")]
     args = ["inspect", tiff, "--recipe", str(tmp_path / "ok.toml"), "--no-store"]
     assert main([*args, "--store", str(db)]) == 2

@@ -8,13 +8,12 @@ a different nominal design and must find them), and the forward model.
 import numpy as np
 import pytest
 
-from lumiform import thinlens
 from lumiform._grid import grid_mm
-from lumiform.calibrate.colorring import calibrate_ring
-from lumiform.colorring import ColorRingRig, forward_model
-from lumiform.colorring_reconstruct import part_footprint, reconstruct_ring
-from lumiform.colorring_table import build_ring_table, invert_table
-from lumiform.colorsectors import calibrate_sectors, reconstruct_sectors, solve_sectors
+from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
+from lumiform.colorring import ColorRingRig, forward_model, thinlens
+from lumiform.colorring.reconstruct import part_footprint, reconstruct_ring
+from lumiform.colorring.sectors import reconstruct_sectors, solve_sectors
+from lumiform.colorring.table import build_ring_table, invert_table
 from lumiform.errors import CalibrationError, InputError
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (

@@ -23,7 +23,9 @@ from lumiform.inspect import (
     rejudge,
 )
 from lumiform.inspect.compare import align
-from lumiform.io.results import (
+from lumiform.sim import render_truth
+from lumiform.sim.parts import Pyramid
+from lumiform.store.files import (
     read_golden_model,
     read_recipe,
     read_reference,
@@ -31,8 +33,6 @@ from lumiform.io.results import (
     write_golden_model,
     write_result,
 )
-from lumiform.sim import render_truth
-from lumiform.sim.parts import Pyramid
 from lumiform.types import HeightMap
 
 RECIPE = """\

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from lumiform import io as lio
+from lumiform import store as lstore
 from lumiform.cli import main
 from lumiform.errors import InputError
-from lumiform.inspect.demo import DEMO_SHAPE, demo_plan, run_inspection_demo
 from lumiform.io._atomic import temporary_leftovers
+from lumiform.pipeline.inspection_demo import DEMO_SHAPE, demo_plan, run_inspection_demo
 
 
 @pytest.mark.slow
@@ -36,7 +37,7 @@ def test_demo_inspection_writes_reports_and_store_and_prints_the_table(tmp_path,
         assert len(names) == 2 + len(p["found"])  # one profile per defect found
         for d in p["injected"]:
             assert d["label"].startswith(d["kind"])
-    with lio.ResultStore(out / "results.sqlite", readonly=True) as store:
+    with lstore.ResultStore(out / "results.sqlite", readonly=True) as store:
         rows = store.query()
         assert sorted(r.part_id for r in rows) == ["part-01", "part-02", "part-03"]
         assert {r.recipe_hash for r in rows} == {summary["recipe_hash"]}
@@ -45,7 +46,7 @@ def test_demo_inspection_writes_reports_and_store_and_prints_the_table(tmp_path,
             assert r.verdict == next(p["verdict"] for p in parts if p["part_id"] == r.part_id)
     hm = lio.read_heightmap(out / "parts" / "part-01.tiff")
     assert hm.shape == DEMO_SHAPE
-    assert lio.read_recipe(out / "recipe.toml").content_hash == summary["recipe_hash"]
+    assert lstore.read_recipe(out / "recipe.toml").content_hash == summary["recipe_hash"]
     assert temporary_leftovers(out) == []
     # an existing folder is kept with --no-overwrite (exit 2), replaced otherwise
     args = ["demo", "inspection", "--out", str(out), "--parts", "1", "--no-overwrite"]

@@ -16,7 +16,7 @@ from lumiform import io as lio
 from lumiform.cli import main
 from lumiform.errors import InputError
 from lumiform.inspect import check_rig, inspect_heightmap, parse_recipe
-from lumiform.io.report import figures_folder
+from lumiform.report.write import figures_folder
 from lumiform.sim import render_truth
 from lumiform.types import HeightMap, Scan
 

@@ -1,4 +1,4 @@
-"""Tests of lumiform.nearlight (near-light photometric stereo) and point-light calibration.
+"""lumiform.photometric.nearlight (near-light photometric stereo) and point-light calibration.
 
 Truth: (1) images rendered here from the LED model of Quéau et al. (2018) written
 out independently of the code under test, on an analytic surface; (2) the
@@ -25,7 +25,7 @@ from lumiform.calibrate.lights import (
     light_positions_from_chrome_spheres,
 )
 from lumiform.errors import CalibrationError, InputError
-from lumiform.nearlight import NearLightResult, solve_near
+from lumiform.photometric.nearlight import NearLightResult, solve_near
 from lumiform.sim.photometric import render_chrome_sphere, render_flat_target
 
 PX_MM = 0.2

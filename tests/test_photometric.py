@@ -495,7 +495,7 @@ def test_robust_large_k_memory_blocks():
     lights = fibonacci_lights(6, 40.0)
     n, mask = steep_sphere(260, 60.0)
     images = lambert(n, np.full(mask.shape, 0.5), lights)
-    assert mask.sum() > photometric._BLOCK
+    assert mask.sum() > photometric.solvers._BLOCK
     res = photometric.solve(images, lights, mask=mask, method="robust")
     np.testing.assert_allclose(res.normals[res.valid], n[res.valid], atol=1e-9)
     assert res.valid.sum() > 0.95 * mask.sum()

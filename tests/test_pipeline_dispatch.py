@@ -11,10 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lumiform import colorring_pipeline, pipeline
 from lumiform import io as lio
+from lumiform import pipeline
+from lumiform import store as lstore
 from lumiform.errors import InputError
-from lumiform.inspect.batch import inspect_source
+from lumiform.pipeline import ring as colorring_pipeline
+from lumiform.pipeline.batch import inspect_source
 from lumiform.sim import OrthographicCamera, PhotometricRig, simulate_ps_scan
 from lumiform.types import Scan
 
@@ -54,6 +56,6 @@ def test_a_ring_scan_folder_is_inspected_against_a_recipe(ring_scan, tmp_path):
             'name = "frustum"\n[[measurement]]\nname = "height"\ntool = "height"\n'
             f'unit = "mm"\nnominal = {nominal}\ntol = 0.5\n'
         )
-        result, _hm, scan = inspect_source(folder, lio.read_recipe(recipe_path))
+        result, _hm, scan = inspect_source(folder, lstore.read_recipe(recipe_path))
         assert scan is not None and scan.modality == "color_ring"
         assert result.verdict == verdict, result.measurements

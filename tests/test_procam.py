@@ -14,15 +14,15 @@ import cv2
 import numpy as np
 import pytest
 
-from lumiform.calibrate.camera import CameraIntrinsics, Chessboard, LensDistortion
+from lumiform.calibrate import CameraIntrinsics, Chessboard, LensDistortion
 from lumiform.calibrate.procam import (
     ProcamCalibration,
     calibrate_procam,
     calibrate_procam_from_corners,
     parse_size,
     procam_report,
-    projector_corners,
 )
+from lumiform.calibrate.projector_corners import projector_corners
 from lumiform.cli import main
 from lumiform.errors import CalibrationError, InputError
 from lumiform.io.images import write_image
@@ -338,7 +338,7 @@ def test_calibrate_procam_on_rendered_captures(rendered, gray_patterns):
 @pytest.mark.slow
 def test_projector_corners_on_rendered_pose(rendered, gray_patterns):
     """Transferred corners against the projector pixels of the true corners (< 0.1 px RMS)."""
-    from lumiform.calibrate.camera import detect_chessboard
+    from lumiform.calibrate import detect_chessboard
     from lumiform.structured import decode
 
     caps = rendered[0]

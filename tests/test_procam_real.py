@@ -16,8 +16,9 @@ import cv2
 import numpy as np
 import pytest
 
-from lumiform.calibrate.camera import Chessboard, detect_chessboard
-from lumiform.calibrate.procam import calibrate_procam, projector_corners
+from lumiform.calibrate import Chessboard, detect_chessboard
+from lumiform.calibrate.procam import calibrate_procam
+from lumiform.calibrate.projector_corners import projector_corners
 from lumiform.io.procam import read_procam_captures
 from lumiform.structured import decode, make_patterns
 from lumiform.structured.procam import ReferencePlane, camera_grid, triangulate_procam

@@ -1,8 +1,8 @@
 """The compiled photometric-stereo kernels against the numpy formulations and analytic truth.
 
-``lumiform._ps_kernels`` replaces the numpy code of gray ``"ls"`` and ``"robust"`` for
+``lumiform.photometric._kernels`` replaces the numpy code of gray ``"ls"`` and ``"robust"`` for
 speed (issue 3); these tests hold the kernels to the previous numpy formulation (kept
-here for ``"ls"``; still in ``photometric._robust`` for ``"robust"``, the colour path) and
+here for ``"ls"``; still in ``photometric.solvers._robust`` for ``"robust"``, the colour path) and
 to analytic scenes: tilted planes, spheres, a shadowed light, a specular highlight.
 """
 
@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lumiform import _ps_kernels, photometric
+from lumiform import photometric
 from lumiform.errors import InputError
+from lumiform.photometric import _kernels as _ps_kernels
 
 
 def ring(n: int, elevation_deg: float = 50.0) -> np.ndarray:
@@ -144,14 +145,14 @@ def specular_sphere(k: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 @pytest.mark.parametrize("k", [4, 8])
 def test_robust_kernel_matches_numpy_formulation(k):
-    """Gray float64 "robust" by the kernel against the numpy IRLS (``photometric._robust``)
+    """Gray float64 "robust" by the kernel against the numpy IRLS (``photometric.solvers._robust``)
     on the specular sphere. K = 4 (0/1 weights): the same estimator to rounding, so
     every pixel agrees to 1e-9 except where a residual is within rounding of the cutoff.
     K = 8 ((n·l)² weights): settled pixels are not refitted (SETTLED_CHANGE = 1e-4), so
     normals agree to 1e-4 (0.006°); same validity everywhere."""
     images, lights, _, mask = specular_sphere(k, seed=k)
     res = photometric.solve(images, lights, mask=mask, method="robust")
-    ref = photometric._robust(images[:, mask], photometric.check_light_geometry(lights))
+    ref = photometric.solvers._robust(images[:, mask], photometric.check_light_geometry(lights))
     assert res.normals.dtype == np.float64
     np.testing.assert_array_equal(res.valid[mask], ref[3])
     ok = ref[3]

@@ -1,4 +1,4 @@
-"""lumiform.report and lumiform.io.report: the self-contained HTML inspection report.
+"""lumiform.report and lumiform.report.write: the self-contained HTML inspection report.
 
 A pyramid with a flat pocket (dent) and a paraboloid bump of known positions is
 inspected against its golden map; the report must hold the verdict, every
@@ -24,9 +24,9 @@ from lumiform._grid import grid_mm
 from lumiform.errors import InputError
 from lumiform.inspect import InspectionResult, inspect_heightmap, parse_recipe
 from lumiform.io._atomic import temporary_leftovers
-from lumiform.io.report import figures_folder, write_report
 from lumiform.report import build_report_html, render_figures
 from lumiform.report.figures import defect_profiles
+from lumiform.report.write import figures_folder, write_report
 from lumiform.sim import render_truth
 from lumiform.types import HeightMap
 

@@ -7,7 +7,7 @@ import pytest
 
 import lumiform as lf
 from lumiform.errors import InputError
-from lumiform.shadows import heights_from_shadows
+from lumiform.photometric.shadows import heights_from_shadows
 
 
 def light(elevation_deg: float, azimuth_deg: float) -> np.ndarray:

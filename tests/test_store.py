@@ -1,4 +1,4 @@
-"""lumiform.io.store: the results store, on SQLite and on a real PostgreSQL server.
+"""lumiform.store: the results store, on SQLite and on a real PostgreSQL server.
 
 Results come from real inspections of a small pyramid (one good, one with a
 pocket). The store tests run on both backends (``store_url`` is parametrised);
@@ -33,12 +33,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import lumiform.io.store as store_mod
+import lumiform.store
+import lumiform.store.sql as store_mod
 from lumiform._grid import grid_mm
 from lumiform.errors import InputError
 from lumiform.inspect import inspect_heightmap, parse_recipe
-from lumiform.io.store import ResultStore, SQLiteStore, Store, open_store
 from lumiform.sim import render_truth
+from lumiform.store import ResultStore, SQLiteStore, Store, open_store
 from lumiform.types import HeightMap
 
 RECIPE = """\
@@ -344,8 +345,8 @@ def test_exception_during_insert_leaves_no_row(store_url, results, monkeypatch):
 
 _WRITER = """
 import os, sys
-from lumiform.io.results import read_result
-from lumiform.io.store import open_store
+from lumiform.store.files import read_result
+from lumiform.store import open_store
 result = read_result(sys.argv[1])
 store = open_store(sys.argv[2])
 first = store.add(result, part_id="committed")
@@ -362,7 +363,7 @@ store.add_many(rows())
 
 def test_crash_mid_transaction_loses_only_the_uncommitted(store_url, tmp_path, results):
     _recipe, good, _bad = results
-    from lumiform.io.results import write_result
+    from lumiform.store.files import write_result
 
     result_file = tmp_path / "good.json"
     write_result(result_file, good)
@@ -473,9 +474,9 @@ def test_result_store_name_and_open_store_urls(tmp_path, results, monkeypatch):
     with pytest.raises(InputError, match=r"lumiform\[postgres\]"):
         open_store("postgresql://u@localhost/db")
     monkeypatch.setenv("LUMIFORM_STORE", "station3.db")
-    assert store_mod.default_store() == "station3.db"
+    assert lumiform.store.default_store() == "station3.db"
     monkeypatch.delenv("LUMIFORM_STORE")
-    assert store_mod.default_store() == "lumiform-results.db"
+    assert lumiform.store.default_store() == "lumiform-results.db"
 
 
 def test_sqlite_full_disk_leaves_nothing(tmp_path, results):

@@ -15,11 +15,12 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from lumiform import io as lio
+from lumiform import store as lstore
 from lumiform.cli import main
 from lumiform.errors import InputError
 from lumiform.inspect import InspectionResult, judge, parse_recipe
 from lumiform.inspect.capability import capability, summarize
-from lumiform.io.store import open_store
+from lumiform.store import open_store
 
 RECIPE = """\
 name = "bracket"
@@ -155,7 +156,7 @@ def test_results_summary_command(store_path, capsys):
     args = ["results", "summary", "--store", str(store_path), "--recipe", str(tight)]
     assert main([*args, "--part", "B2", "--json"]) == 0
     (group,) = json.loads(capsys.readouterr().out)
-    assert group["recipe_hash"] == lio.read_recipe(tight).content_hash and group["n"] == 1
+    assert group["recipe_hash"] == lstore.read_recipe(tight).content_hash and group["n"] == 1
     assert main(["results", "summary", "--store", str(store_path), "--part", "none"]) == 0
     assert "no inspections match" in capsys.readouterr().out
 

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from lumiform import io as lio
-from lumiform import measure, pipeline_sl
+from lumiform import measure
 from lumiform.cli import main
 from lumiform.errors import InputError
+from lumiform.pipeline import sl as pipeline_sl
 from lumiform.structured import make_patterns
 from lumiform.types import Scan
 

@@ -25,15 +25,21 @@ _SUBMODULES = (
     "integrate",
     "io",
     "measure",
-    "nearlight",
     "photometric",
     "pipeline",
     "report",
-    "shadows",
     "sim",
+    "store",
     "structured",
     "types",
 )
+
+#: Former top-level modules, now inside their method's package (deprecated names,
+#: kept for one release): ``lf.nearlight`` is ``lf.photometric.nearlight``.
+_MOVED = {
+    "nearlight": "lumiform.photometric.nearlight",
+    "shadows": "lumiform.photometric.shadows",
+}
 
 __all__ = ["__version__", *_SUBMODULES]
 
@@ -41,6 +47,8 @@ __all__ = ["__version__", *_SUBMODULES]
 def __getattr__(name: str) -> Any:
     if name in _SUBMODULES:
         return importlib.import_module(f"lumiform.{name}")
+    if name in _MOVED:
+        return importlib.import_module(_MOVED[name])
     raise AttributeError(f"module 'lumiform' has no attribute {name!r}")
 
 

@@ -7,6 +7,7 @@ writing their own ``if`` ladders, so every message in lumiform reads the same.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -23,6 +24,9 @@ __all__ = [
     "check_mask",
     "check_positive",
     "check_unit_vectors",
+    "coerce_float_field",
+    "coerce_float_tuple",
+    "coerce_int_field",
     "shape_str",
 ]
 
@@ -177,3 +181,35 @@ def check_any_valid(mask: np.ndarray, name: str, purpose: str) -> None:
     """
     if not np.any(mask):
         raise InputError(f"{name} has no valid pixels (all NaN); {purpose}.")
+
+
+def coerce_float_field(obj: Any, name: str, *, positive: bool = False) -> None:
+    """Coerce ``obj.name`` to a finite float in place (frozen dataclass)."""
+    value = getattr(obj, name)
+    try:
+        val = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a number; got {value!r}.") from None
+    if not math.isfinite(val) or (positive and val <= 0):
+        want = "finite and > 0" if positive else "finite"
+        raise InputError(f"`{name}` must be {want}; got {value!r}.")
+    object.__setattr__(obj, name, val)
+
+
+def coerce_int_field(obj: Any, name: str, *, minimum: int) -> None:
+    """Coerce ``obj.name`` to an int >= `minimum` in place (frozen dataclass)."""
+    value = getattr(obj, name)
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(f"`{name}` must be an integer >= {minimum}; got {value!r}.")
+    if int(value) < minimum:
+        raise InputError(f"`{name}` must be an integer >= {minimum}; got {value!r}.")
+    object.__setattr__(obj, name, int(value))
+
+
+def coerce_float_tuple(obj: Any, name: str, length: int) -> None:
+    """Coerce ``obj.name`` to a tuple of `length` finite floats in place."""
+    value = getattr(obj, name)
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.size != length or not np.all(np.isfinite(arr)):
+        raise InputError(f"`{name}` must be {length} finite numbers; got {value!r}.")
+    object.__setattr__(obj, name, tuple(float(v) for v in arr))

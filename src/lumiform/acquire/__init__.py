@@ -18,6 +18,7 @@ packages (pyserial, …) are optional extras, imported only inside their backend
 
 from __future__ import annotations
 
+from lumiform.acquire.capture import capture, capture_from_rig_file, capture_scan
 from lumiform.acquire.devices import Device, Devices, format_devices, list_devices
 from lumiform.acquire.live import ExposureFeedback, exposure_feedback, run_live
 from lumiform.acquire.projector_window import WindowProjector
@@ -31,27 +32,17 @@ from lumiform.acquire.protocols import (
     TargetStage,
 )
 from lumiform.acquire.replay import NullLightController, ReplayCamera
-from lumiform.acquire.rig import (
+from lumiform.acquire.rig import CaptureSettings, Rig, open_rig, simulated_rig
+from lumiform.acquire.rig_config import (
     CAMERA_BACKENDS,
     LIGHT_BACKENDS,
     MODALITIES,
     PROJECTOR_BACKENDS,
-    CaptureSettings,
-    Rig,
     RigConfig,
     load_rig,
-    open_rig,
     parse_rig,
-    simulated_rig,
 )
-from lumiform.acquire.sequencer import (
-    CaptureResult,
-    RoleRecord,
-    capture,
-    capture_from_rig_file,
-    capture_ps,
-    capture_scan,
-)
+from lumiform.acquire.sequencer import CaptureResult, RoleRecord, capture_ps
 from lumiform.acquire.sequences import capture_ring, capture_sl, pattern_set_meta
 from lumiform.acquire.serial_light import SerialCommands, SerialLightController
 from lumiform.acquire.sim_modalities import (

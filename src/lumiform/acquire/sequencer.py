@@ -16,15 +16,14 @@ command), and collect exactly one frame per segment, each within
 A faulty attempt is repeated up to ``retries`` times; a controller that has
 vanished ends the capture at once (retrying cannot help). The chrome sphere is
 then captured the same way, and only when every role succeeded is the scan
-built and written with :func:`lumiform.io.write_scan` (atomic): a failed
-capture raises :class:`~lumiform.errors.DeviceError` naming the frame and the
+built (and written by :func:`lumiform.acquire.capture.capture_scan`, atomic): a
+failed capture raises :class:`~lumiform.errors.DeviceError` naming the frame and the
 reason, and writes nothing.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,19 +33,11 @@ from typing import Any
 import numpy as np
 
 from lumiform.acquire.protocols import Frame
-from lumiform.acquire.rig import CaptureSettings, Rig, load_rig, open_rig
-from lumiform.errors import DeviceError, InputError
-from lumiform.io import write_scan
+from lumiform.acquire.rig import CaptureSettings, Rig
+from lumiform.errors import DeviceError
 from lumiform.types import Scan
 
-__all__ = [
-    "CaptureResult",
-    "RoleRecord",
-    "capture",
-    "capture_from_rig_file",
-    "capture_ps",
-    "capture_scan",
-]
+__all__ = ["CaptureResult", "RoleRecord", "capture_ps"]
 
 Progress = Callable[[str], None]
 Present = Callable[[str], None]
@@ -394,92 +385,4 @@ def capture_ps(
     n_frames = sum(s.shape[0] for s in stacks.values())
     return CaptureResult(
         Scan(frames=stacks, meta=meta), records, None, max(elapsed - grab_total, 0.0), n_frames
-    )
-
-
-def capture(
-    rig: Rig,
-    /,
-    *,
-    settings: CaptureSettings | None = None,
-    present_target: Present | None = None,
-    progress: Progress = _quiet,
-) -> CaptureResult:
-    """Run the capture sequence of the rig's modality, in memory.
-
-    ``rig.modality`` picks :func:`capture_ps` (``"photometric_stereo"``),
-    :func:`~lumiform.acquire.sequences.capture_sl` (``"structured_light"``) or
-    :func:`~lumiform.acquire.sequences.capture_ring` (``"color_ring"``).
-    """
-    if rig.modality == "photometric_stereo":
-        return capture_ps(rig, settings=settings, present_target=present_target, progress=progress)
-    from lumiform.acquire.sequences import capture_ring, capture_sl
-
-    if rig.modality == "structured_light":
-        return capture_sl(rig, settings=settings, progress=progress)
-    if rig.modality == "color_ring":
-        return capture_ring(rig, settings=settings, progress=progress)
-    raise InputError(
-        f"rig modality {rig.modality!r} has no capture sequence; valid: 'photometric_stereo', "
-        "'structured_light', 'color_ring'."
-    )
-
-
-def capture_scan(
-    rig: Rig,
-    out: str | os.PathLike[str],
-    /,
-    *,
-    overwrite: bool = False,
-    settings: CaptureSettings | None = None,
-    present_target: Present | None = None,
-    progress: Progress = _quiet,
-) -> CaptureResult:
-    """Capture with :func:`capture` and write the scan folder `out` atomically.
-
-    Nothing is written unless every frame passed (see :func:`capture_ps`,
-    :func:`~lumiform.acquire.sequences.capture_sl`,
-    :func:`~lumiform.acquire.sequences.capture_ring`);
-    `out` is checked before the capture, so an existing folder fails fast.
-
-    Raises
-    ------
-    DeviceError
-        The capture failed (nothing is written).
-    InputError
-        `out` exists and `overwrite` is False, or it cannot be written.
-    """
-    target = Path(out)
-    if target.exists() and not overwrite:
-        raise InputError(
-            f"{target} already exists. Pass overwrite=True (on the command line: --overwrite) "
-            "to replace it, or choose another path."
-        )
-    result = capture(rig, settings=settings, present_target=present_target, progress=progress)
-    progress(f"writing {target}")
-    path = write_scan(result.scan, target, overwrite=overwrite)
-    return CaptureResult(result.scan, result.roles, path, result.overhead_s, result.frames)
-
-
-def capture_from_rig_file(
-    rig_file: str | os.PathLike[str],
-    out: str | os.PathLike[str],
-    /,
-    *,
-    overwrite: bool = False,
-    present_target: Present | None = None,
-    progress: Progress = _quiet,
-) -> CaptureResult:
-    """``lumiform capture --rig RIG --out DIR``: load the rig file, capture, write.
-
-    Raises
-    ------
-    InputError
-        The rig file is invalid (line and key named), or `out` exists.
-    DeviceError
-        A device is missing or busy, or the capture failed (nothing written).
-    """
-    rig = open_rig(load_rig(rig_file))
-    return capture_scan(
-        rig, out, overwrite=overwrite, present_target=present_target, progress=progress
     )

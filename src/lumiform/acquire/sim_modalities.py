@@ -136,7 +136,7 @@ def simulate_ring_frame(
     ring_meta : dict
         Ring geometry, gains, emitters and crosstalk (for ``scan.toml``).
     """
-    from lumiform.colorring import ColorRingRig
+    from lumiform.colorring.model import ColorRingRig
     from lumiform.sim.colorring import BAYER_CROSSTALK, ColorRingLight, render_color_ring
 
     opts = dict(options)
@@ -175,7 +175,7 @@ def simulate_ring_frame(
 
 def ring_option_types() -> dict[str, type]:
     """Keys of rig.toml ``[ring]`` and their types."""
-    from lumiform.colorring import ColorRingRig
+    from lumiform.colorring.model import ColorRingRig
 
     return {**_scalar_fields(ColorRingRig), "emitters_per_ring": int, "crosstalk": object}
 

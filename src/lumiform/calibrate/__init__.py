@@ -1,4 +1,4 @@
-"""Calibration of the rig: camera (chessboard) and light directions (chrome sphere).
+"""Calibration of the rig: camera (boards), lights (chrome sphere), colour ring, projector.
 
 Each calibration is a pure function on arrays; reading the calibration images
 and writing the results is the job of :mod:`lumiform.io`.
@@ -6,26 +6,32 @@ and writing the results is the job of :mod:`lumiform.io`.
 
 from __future__ import annotations
 
-from lumiform.calibrate.camera import (
+from lumiform.calibrate.boards import (
     DETECTORS,
     BoardDetection,
-    CalibrationView,
-    CameraCalibration,
-    CameraIntrinsics,
     CharucoBoard,
     Chessboard,
-    LensDistortion,
+    detect_charuco,
+    detect_chessboard,
+)
+from lumiform.calibrate.camera import (
+    CalibrationView,
+    CameraCalibration,
     RejectedView,
     calibrate_camera,
     calibrate_camera_from_images,
     calibration_report,
-    detect_charuco,
-    detect_chessboard,
     pixel_size_from_board,
     undistort_image,
     undistort_points,
 )
-from lumiform.calibrate.colorring import RingGainCalibration, calibrate_ring_gains
+from lumiform.calibrate.colorring import (
+    RingCalibration,
+    RingGainCalibration,
+    calibrate_ring,
+    calibrate_ring_gains,
+    calibrate_sectors,
+)
 from lumiform.calibrate.lights import (
     ChromeSphereCalibration,
     PointLightCalibration,
@@ -35,6 +41,7 @@ from lumiform.calibrate.lights import (
     light_positions_from_chrome_spheres,
     lights_from_chrome_sphere,
 )
+from lumiform.camera_model import CameraIntrinsics, LensDistortion
 
 __all__ = [
     "DETECTORS",
@@ -48,12 +55,15 @@ __all__ = [
     "LensDistortion",
     "PointLightCalibration",
     "RejectedView",
+    "RingCalibration",
     "RingGainCalibration",
     "calibrate_camera",
     "calibrate_camera_from_images",
     "calibrate_chrome_sphere",
     "calibrate_point_lights",
+    "calibrate_ring",
     "calibrate_ring_gains",
+    "calibrate_sectors",
     "calibration_report",
     "detect_charuco",
     "detect_chessboard",

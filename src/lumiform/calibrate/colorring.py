@@ -24,11 +24,19 @@ from scipy import ndimage
 
 from lumiform._checks import check_choice, check_mask, check_positive
 from lumiform._grid import grid_mm
-from lumiform.colorring import MODELS, ColorRingRig, _check_image, _model, _radius_map
+from lumiform.colorring.calibration import RingCalibration
+from lumiform.colorring.model import MODELS, ColorRingRig, _check_image, _model, _radius_map
+from lumiform.colorring.sectors import SectorCalibration
 from lumiform.errors import CalibrationError, InputError
 from lumiform.sim.parts import SphereCap, render_truth
 
-__all__ = ["RingCalibration", "RingGainCalibration", "calibrate_ring", "calibrate_ring_gains"]
+__all__ = [
+    "RingCalibration",
+    "RingGainCalibration",
+    "calibrate_ring",
+    "calibrate_ring_gains",
+    "calibrate_sectors",
+]
 
 
 @dataclass(frozen=True)
@@ -152,56 +160,6 @@ def calibrate_ring_gains(
 # --------------------------------------------------------------------------- full calibration
 
 
-@dataclass(frozen=True)
-class RingCalibration:
-    """Result of :func:`calibrate_ring`: the rig as measured, for one field of view.
-
-    Attributes
-    ----------
-    rig : ColorRingRig
-        Ring radii and heights, channel gains and crosstalk as fitted (the
-        camera height, beam and lobe exponents as given).
-    pixel_size_mm : tuple of float
-        ``(dx, dy)`` of the calibration captures.
-    shape : tuple of int
-        ``(H, W)`` of the calibration captures.
-    incident_deg : tuple of 3 float
-        Elevation of each ring seen from the field centre, ``atan(z_c / R_c)``:
-        the incident angle on a flat target there and the LEDs' mounted angle
-        (they are aimed at the field centre).
-    residual_rms : float
-        RMS misfit over the pixels used, as a fraction of the mean gain.
-    n_pixels : int
-        Pixels used (flat target + sphere).
-    """
-
-    rig: ColorRingRig
-    pixel_size_mm: tuple[float, float]
-    shape: tuple[int, int]
-    incident_deg: tuple[float, float, float]
-    residual_rms: float
-    n_pixels: int
-
-    def check_field(self, shape: tuple[int, int], pixel_size_mm: Any) -> None:
-        """Raise CalibrationError unless an image matches the calibrated field of view."""
-        try:
-            px = tuple(float(v) for v in pixel_size_mm)
-        except (TypeError, ValueError):
-            raise InputError(
-                f"`pixel_size_mm` must be a pair (dx, dy) in mm; got {pixel_size_mm!r}."
-            ) from None
-        if tuple(shape) != tuple(self.shape) or not np.allclose(px, self.pixel_size_mm, rtol=1e-6):
-            fov = (shape[1] * px[0], shape[0] * px[1])
-            cal = (self.shape[1] * self.pixel_size_mm[0], self.shape[0] * self.pixel_size_mm[1])
-            raise CalibrationError(
-                f"the image ({shape[1]}x{shape[0]} px at {px[0]:g} x {px[1]:g} mm, field "
-                f"{fov[0]:.3g} x {fov[1]:.3g} mm) does not match the ring calibration "
-                f"({self.shape[1]}x{self.shape[0]} px at {self.pixel_size_mm[0]:g} x "
-                f"{self.pixel_size_mm[1]:g} mm, field {cal[0]:.3g} x {cal[1]:.3g} mm): "
-                "calibrate the ring light at this field of view."
-            )
-
-
 def _usable(img: np.ndarray, saturation: float, dark: float) -> np.ndarray:
     return np.all(img < saturation, axis=-1) & np.all(img > dark, axis=-1)
 
@@ -262,7 +220,7 @@ def calibrate_ring(
         Linear colour captures of the two targets (fractions of full scale).
     nominal : ColorRingRig
         The design values: starting geometry, camera height (from the thin-lens
-        relations, :mod:`lumiform.thinlens`), beam and lobe exponents.
+        relations, :mod:`lumiform.colorring.thinlens`), beam and lobe exponents.
     pixel_size_mm : tuple of float
         ``(dx, dy)`` on the base plane.
     plate_height_mm : float
@@ -388,3 +346,59 @@ def calibrate_ring(
         residual_rms=rms,
         n_pixels=int(sel_p.size + sel_s.size),
     )
+
+
+def calibrate_sectors(
+    sphere_image: Any,
+    /,
+    *,
+    sphere: SphereCap,
+    pixel_size_mm: tuple[float, float],
+    dark: float = 0.02,
+    saturation: float = 0.999,
+) -> SectorCalibration:
+    """Fit ``M`` of ``I = M n`` to a sphere of known size centred on the axis.
+
+    Linear least squares over the sphere's pixels lit by all three lights;
+    pixels the first fit predicts in (or near) an attached shadow of any light
+    are dropped and the fit repeated.
+
+    Examples
+    --------
+    >>> from lumiform.sim.colorring import render_color_sectors
+    >>> cap = SphereCap(8.0, 6.0)
+    >>> img, _ = render_color_sectors(cap, shape=(60, 80), pixel_size_mm=(0.3, 0.3))
+    >>> cal = calibrate_sectors(img, sphere=cap, pixel_size_mm=(0.3, 0.3))
+    >>> round(float(cal.matrix[0, 2]), 4)  # power 0.8 · sin 60°
+    0.6928
+    """
+    if not isinstance(sphere, SphereCap):
+        raise InputError(f"`sphere` must be a SphereCap of known size; got {sphere!r}.")
+    img = _check_image(sphere_image)
+    shape = (img.shape[0], img.shape[1])
+    px = (float(pixel_size_mm[0]), float(pixel_size_mm[1]))
+    truth = render_truth(sphere, shape, px)
+    use = ndimage.binary_erosion(truth.mask, iterations=1)
+    use &= np.all(img > dark, axis=-1) & np.all(img < saturation, axis=-1)
+    n = truth.normals[use]
+    obs = img[use]
+    if n.shape[0] < 20:
+        raise CalibrationError(
+            f"only {n.shape[0]} usable sphere pixels (need >= 20): check exposure and that the "
+            "sphere is centred on the axis."
+        )
+    keep = np.ones(n.shape[0], bool)
+    for _ in range(3):
+        X, *_ = np.linalg.lstsq(n[keep], obs[keep], rcond=None)
+        pred = n @ X
+        keep = np.all(pred > 2 * dark, axis=-1)
+        if keep.sum() < 20:
+            raise CalibrationError("the sphere is in shadow of a light almost everywhere.")
+    M = X.T
+    if np.linalg.cond(M) > 1e4:
+        raise CalibrationError(
+            f"the fitted colour-channel model is singular (condition {np.linalg.cond(M):.3g}): "
+            "the three lights must come from three different directions."
+        )
+    res = float(np.sqrt(np.mean((n[keep] @ X - obs[keep]) ** 2)) / np.mean(obs[keep]))
+    return SectorCalibration(M, px, shape, res, int(keep.sum()))

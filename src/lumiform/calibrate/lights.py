@@ -730,7 +730,7 @@ def light_intensities_from_flat(
     -------
     numpy.ndarray, shape (K,), float64
         ``φ_k`` normalised to mean 1, to pass as ``light_intensities`` to
-        :func:`lumiform.nearlight.solve_near`.
+        :func:`lumiform.photometric.nearlight.solve_near`.
 
     Raises
     ------
@@ -754,7 +754,7 @@ def light_intensities_from_flat(
        https://doi.org/10.1007/s10851-017-0761-1
     """
     from lumiform._grid import grid_mm
-    from lumiform.nearlight import check_led_model, check_light_positions, led_factors
+    from lumiform.photometric.nearlight import check_led_model, check_light_positions, led_factors
 
     stack, is_color = check_image_stack(images, "images", min_images=1)
     if is_color:

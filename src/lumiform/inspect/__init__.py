@@ -2,14 +2,16 @@
 
 One call inspects a height map against a recipe::
 
-    from lumiform.io.results import read_recipe, reference_for
+    from lumiform.store import read_recipe, reference_for
     recipe = read_recipe("part.toml")
     reference = reference_for(recipe, hm)         # golden map / model / CAD render, or None
     result = lf.inspect.inspect_heightmap(hm, recipe, reference=reference)
     result.verdict, result.exit_code, result.to_dict()
 
-Pure functions on arrays and records (no file access: :mod:`lumiform.io` reads
-recipes, references and results).
+Pure judgement on arrays and records: recipe, compare, defects, verdict,
+capability, CAD reference. Nothing here reads or writes a file:
+:mod:`lumiform.store` reads recipes and references and keeps results,
+:mod:`lumiform.report` writes reports.
 """
 
 from __future__ import annotations
@@ -38,9 +40,9 @@ from lumiform.inspect.recipe import (
     Recipe,
     ReferenceSpec,
     RigSpec,
-    check_rig,
-    parse_recipe,
 )
+from lumiform.inspect.recipe_parse import parse_recipe
+from lumiform.inspect.rig_check import check_rig
 from lumiform.inspect.verdict import (
     RESULT_FORMAT,
     InspectionResult,
@@ -136,10 +138,10 @@ def inspect_heightmap(
     heightmap : HeightMap
         The reconstructed part (z in mm).
     recipe : Recipe
-        From :func:`parse_recipe` or ``lumiform.io.results.read_recipe``.
+        From :func:`parse_recipe` or ``lumiform.store.files.read_recipe``.
     reference : HeightMap or GoldenModel, optional
         Required when the recipe has a ``[reference]`` (defect rules or
-        deviation tools); ``lumiform.io.results.reference_for(recipe, heightmap)``
+        deviation tools); ``lumiform.store.files.reference_for(recipe, heightmap)``
         loads it (and renders a ``cad`` model on the map's grid). A reference
         map should be leveled like the measured one.
     scan_meta : mapping, keyword-only, optional
@@ -170,7 +172,7 @@ def inspect_heightmap(
     if recipe.reference is not None and reference is None:
         raise InputError(
             f"recipe {recipe.name!r} compares against a reference; pass `reference` "
-            "(lumiform.io.results.reference_for(recipe, heightmap) loads the one it names)."
+            "(lumiform.store.files.reference_for(recipe, heightmap) loads the one it names)."
         )
     if recipe.reference is None and reference is not None:
         raise InputError(

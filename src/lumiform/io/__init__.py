@@ -1,10 +1,7 @@
-"""File input and output: the only part of lumiform that touches files.
+"""Files of the lower layers: scans, images, height maps, calibrations, profiles, previews.
 
 * :mod:`~lumiform.io.images`: camera images (PNG, TIFF, TGA, BMP, JPEG; 8/16 bit).
 * :mod:`~lumiform.io.profiles`: profiles as CSV.
-* :mod:`~lumiform.io.results`: inspection recipes, golden models and results.
-* :mod:`~lumiform.io.store`: the results store (SQLite; PostgreSQL in
-  :mod:`~lumiform.io.store_postgres`), opened by :func:`open_store`.
 * :mod:`~lumiform.io.scan`: scan folders (images + ``scan.toml``).
 * :mod:`~lumiform.io.calibration`: camera calibrations as TOML.
 * :mod:`~lumiform.io.diligent`: DiLiGenT benchmark object folders.
@@ -50,34 +47,17 @@ from lumiform.io.previews import (
     write_normals_preview,
 )
 from lumiform.io.profiles import read_profile_csv, write_profile_csv
-from lumiform.io.results import (
-    read_golden_model,
-    read_recipe,
-    read_reference,
-    read_result,
-    reference_for,
-    result_json,
-    write_golden_model,
-    write_result,
-)
 from lumiform.io.scan import read_scan, write_scan
-from lumiform.io.store import ResultStore, SQLiteStore, Store, StoredInspection, open_store
 
 __all__ = [
     "PLY_KINDS",
     "DiligentObject",
-    "ResultStore",
-    "SQLiteStore",
-    "Store",
-    "StoredInspection",
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
     "convert",
-    "open_store",
     "read_camera_calibration",
     "read_diligent",
-    "read_golden_model",
     "read_heightmap",
     "read_heightmap_csv",
     "read_heightmap_gwy",
@@ -88,15 +68,9 @@ __all__ = [
     "read_image",
     "read_images",
     "read_profile_csv",
-    "read_recipe",
-    "read_reference",
-    "read_result",
     "read_scan",
-    "reference_for",
-    "result_json",
     "write_calibration_residual_plot",
     "write_camera_calibration",
-    "write_golden_model",
     "write_gray_preview",
     "write_height_preview",
     "write_heightmap",
@@ -110,7 +84,6 @@ __all__ = [
     "write_normals_preview",
     "write_ply",
     "write_profile_csv",
-    "write_result",
     "write_scan",
     "write_stl",
 ]

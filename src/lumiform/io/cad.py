@@ -19,7 +19,7 @@ import os
 import numpy as np
 
 from lumiform.errors import InputError
-from lumiform.io.formats import _check_suffix, _optional, _unreadable
+from lumiform.io._format_helpers import _check_suffix, _optional, _unreadable
 from lumiform.io.images import _read_bytes
 
 __all__ = ["CAD_SUFFIXES", "read_cad_triangles", "read_ply_triangles", "read_stl_triangles"]

@@ -58,15 +58,9 @@ from typing import Any
 
 import tomli_w
 
-from lumiform.calibrate.camera import (
-    CalibrationView,
-    CameraCalibration,
-    CameraIntrinsics,
-    CharucoBoard,
-    Chessboard,
-    LensDistortion,
-    RejectedView,
-)
+from lumiform.calibrate.boards import CharucoBoard, Chessboard
+from lumiform.calibrate.camera import CalibrationView, CameraCalibration, RejectedView
+from lumiform.camera_model import CameraIntrinsics, LensDistortion
 from lumiform.errors import InputError
 from lumiform.io._atomic import atomic_write_bytes
 from lumiform.io.images import _read_bytes
@@ -151,7 +145,7 @@ def write_camera_calibration(path: str | os.PathLike[str], calibration: CameraCa
     Examples
     --------
     >>> import tempfile, pathlib
-    >>> from lumiform.calibrate.camera import (CameraCalibration, CameraIntrinsics,
+    >>> from lumiform.calibrate import (CameraCalibration, CameraIntrinsics,
     ...     Chessboard, LensDistortion)
     >>> cam = CameraIntrinsics(800.0, 800.0, 320.0, 240.0, 640, 480, LensDistortion(k1=-0.1))
     >>> cal = CameraCalibration(cam, 0.25, (), (), Chessboard(9, 6, 25.0), "classic",

@@ -291,7 +291,7 @@ def write_calibration_residual_plot(
     Examples
     --------
     >>> import tempfile, pathlib
-    >>> from lumiform.calibrate.camera import (CalibrationView, CameraCalibration,
+    >>> from lumiform.calibrate import (CalibrationView, CameraCalibration,
     ...     CameraIntrinsics, Chessboard, LensDistortion)
     >>> cam = CameraIntrinsics(800.0, 800.0, 320.0, 240.0, 640, 480, LensDistortion())
     >>> views = (CalibrationView(0, "a.png", 0.2, (0, 0, 0), (0, 0, 500)),)

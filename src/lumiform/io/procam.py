@@ -68,8 +68,9 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from lumiform.calibrate.camera import CameraIntrinsics, Chessboard, LensDistortion
+from lumiform.calibrate.boards import Chessboard
 from lumiform.calibrate.procam import ProcamCalibration, ProcamView
+from lumiform.camera_model import CameraIntrinsics, LensDistortion
 from lumiform.errors import InputError
 from lumiform.io._atomic import atomic_write_bytes
 from lumiform.io.calibration import _check_finite_doc
@@ -156,7 +157,7 @@ def write_procam_calibration(path: str | os.PathLike[str], calibration: ProcamCa
     Examples
     --------
     >>> import tempfile, pathlib
-    >>> from lumiform.calibrate.camera import CameraIntrinsics, Chessboard
+    >>> from lumiform.calibrate import CameraIntrinsics, Chessboard
     >>> cam = CameraIntrinsics(3000.0, 3000.0, 640.0, 512.0, 1280, 1024)
     >>> prj = CameraIntrinsics(1900.0, 1900.0, 512.0, 800.0, 1024, 768)
     >>> cal = ProcamCalibration(cam, prj, (0.1, 0.0, 0.0), (90.0, -620.0, -230.0),

@@ -9,7 +9,7 @@
   interactive views, drawn with plotly (:mod:`~lumiform.report.interactive`)
   and embedded with plotly.js inlined, so the page opens offline.
 
-Pure functions: :func:`lumiform.io.report.write_report` writes the page and
+Pure functions: :func:`lumiform.report.write.write_report` writes the page and
 its figures folder atomically.
 """
 

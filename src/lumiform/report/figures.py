@@ -1,7 +1,7 @@
 """Report figures drawn with matplotlib: false-colour maps with defect outlines, profiles.
 
 Every function here is pure: arrays in, PNG bytes (or plain records) out.
-Nothing is written to disk (:func:`lumiform.io.report.write_report` does that)
+Nothing is written to disk (:func:`lumiform.report.write.write_report` does that)
 and no global plotting state is touched: each figure is a
 :class:`matplotlib.figure.Figure` on its own Agg canvas (no ``pyplot``, no
 display), so figures can be drawn from several threads at once.

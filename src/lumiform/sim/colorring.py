@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from lumiform._checks import check_positive
-from lumiform.colorring import ColorRingRig
+from lumiform.colorring.model import ColorRingRig
 from lumiform.errors import InputError
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.parts import PARTS, SEED_SAMPLES, Part, PartTruth, render_truth

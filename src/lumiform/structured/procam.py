@@ -1,7 +1,8 @@
 """Metric 3-D points and height maps from a calibrated camera–projector pair.
 
-With a :class:`~lumiform.calibrate.procam.ProcamCalibration` (the projector as an
-inverse camera, Moreno & Taubin 2012) every camera pixel with a decoded
+With a calibrated pair — anything of the :class:`ProcamModel` shape, such as
+:class:`lumiform.calibrate.procam.ProcamCalibration` (the projector as an
+inverse camera, Moreno & Taubin 2012) — every camera pixel with a decoded
 projector coordinate is triangulated in the camera frame (OpenCV's: origin at
 the camera centre, x right, y down, z forward, millimetres):
 
@@ -39,19 +40,19 @@ https://doi.org/10.1006/cviu.1997.0547
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
 
 from lumiform._checks import as_float, check_choice, check_positive, shape_str
-from lumiform.calibrate.camera import CameraIntrinsics
-from lumiform.calibrate.procam import ProcamCalibration
+from lumiform.camera_model import CameraIntrinsics
 from lumiform.errors import InputError
 from lumiform.structured.decode import DecodeResult
 from lumiform.types import HeightMap
 
 __all__ = [
+    "ProcamModel",
     "ProcamPoints",
     "ReferencePlane",
     "camera_grid",
@@ -59,6 +60,31 @@ __all__ = [
     "points_from_decode",
     "triangulate_procam",
 ]
+
+
+@runtime_checkable
+class ProcamModel(Protocol):
+    """What triangulation needs of a calibrated camera–projector pair.
+
+    :class:`lumiform.calibrate.procam.ProcamCalibration` is one; the method
+    asks only for the geometry, so it does not depend on how it was calibrated.
+
+    Attributes
+    ----------
+    camera, projector : CameraIntrinsics
+        Intrinsics and lens model of each device.
+    translation_mm : tuple of 3 float
+        ``T`` of ``X_projector = R · X_camera + T``, millimetres.
+    """
+
+    camera: CameraIntrinsics
+    projector: CameraIntrinsics
+    translation_mm: tuple[float, float, float]
+
+    def rotation_matrix(self) -> np.ndarray:
+        """``R``, shape (3, 3): camera coordinates to projector coordinates."""
+        ...
+
 
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
@@ -123,7 +149,7 @@ def _project(points: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
 def triangulate_procam(
     camera_xy_px: Any,
     projector_px: Any,
-    calibration: ProcamCalibration,
+    calibration: ProcamModel,
     /,
     *,
     axis: str = "x",
@@ -141,7 +167,7 @@ def triangulate_procam(
         The projector coordinate of each camera pixel, projector pixels, NaN
         where not decoded: for ``axis="x"`` the column ``u``, for ``"y"`` the
         row ``v``, for ``"xy"`` the pair ``(u, v)`` in the last axis.
-    calibration : ProcamCalibration
+    calibration : ProcamModel
     axis : {"x", "y", "xy"}, keyword-only
         Which projector coordinates are given; ``"x"``/``"y"`` triangulate
         ray–plane, ``"xy"`` ray–ray.
@@ -162,7 +188,8 @@ def triangulate_procam(
     Examples
     --------
     >>> import numpy as np
-    >>> from lumiform.calibrate.camera import CameraIntrinsics, Chessboard
+    >>> from lumiform.calibrate import CameraIntrinsics, Chessboard
+    >>> from lumiform.calibrate.procam import ProcamCalibration
     >>> cam = CameraIntrinsics(1000.0, 1000.0, 320.0, 240.0, 640, 480)
     >>> prj = CameraIntrinsics(800.0, 800.0, 400.0, 300.0, 800, 600)
     >>> cal = ProcamCalibration(cam, prj, (0.0, 0.0, 0.0), (-100.0, 0.0, 0.0),
@@ -172,9 +199,10 @@ def triangulate_procam(
     >>> np.round(res.points_mm, 6).tolist()
     [[0.0, 0.0, 500.0]]
     """
-    if not isinstance(calibration, ProcamCalibration):
+    if not isinstance(calibration, ProcamModel):
         raise InputError(
-            f"`calibration` must be a ProcamCalibration; got {type(calibration).__name__}."
+            "`calibration` must be a projector–camera calibration (a ProcamCalibration from "
+            f"lumiform.calibrate.calibrate_procam); got {type(calibration).__name__}."
         )
     check_choice(axis, ("x", "y", "xy"), "axis")
     cam_xy = as_float(camera_xy_px, "camera_xy_px").astype(np.float64)
@@ -228,7 +256,7 @@ def triangulate_procam(
 
 
 def _ray_ray(
-    d_cam: np.ndarray, uv: np.ndarray, cal: ProcamCalibration, R: np.ndarray, T: np.ndarray
+    d_cam: np.ndarray, uv: np.ndarray, cal: ProcamModel, R: np.ndarray, T: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Midpoints of camera rays ``s·d_cam`` and projector rays through pixels `uv`."""
     d_prj = np.ones((uv.shape[0], 3))
@@ -257,7 +285,7 @@ def _ray_ray(
 def _ray_plane(
     d_cam: np.ndarray,
     coord: np.ndarray,
-    cal: ProcamCalibration,
+    cal: ProcamModel,
     R: np.ndarray,
     T: np.ndarray,
     axis: str,
@@ -298,7 +326,7 @@ def _ray_plane(
 
 def points_from_decode(
     decoded: DecodeResult,
-    calibration: ProcamCalibration,
+    calibration: ProcamModel,
     /,
     *,
     max_gap_mm: float | None = None,
@@ -311,7 +339,7 @@ def points_from_decode(
         From :func:`lumiform.structured.decode` (any scheme). Its axis decides
         the method: ``"xy"`` (Gray code of columns and rows) ray–ray, ``"x"``
         or ``"y"`` ray–plane. Pixels not ``decoded.valid`` are invalid.
-    calibration : ProcamCalibration
+    calibration : ProcamModel
         Of the same camera resolution as the captures.
     max_gap_mm : float, keyword-only, optional
         Ray–ray only: see :func:`triangulate_procam`.
@@ -332,7 +360,7 @@ def points_from_decode(
             f"`decoded` must be a DecodeResult from decode; got {type(decoded).__name__}."
         )
     shape = decoded.valid.shape
-    cam = calibration.camera if isinstance(calibration, ProcamCalibration) else None
+    cam = calibration.camera if isinstance(calibration, ProcamModel) else None
     if cam is not None and shape != (cam.height_px, cam.width_px):
         raise InputError(
             f"the captures are {shape[1]}x{shape[0]} px but the camera was calibrated at "

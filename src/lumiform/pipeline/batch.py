@@ -8,15 +8,14 @@ they finish) and the output folder. An item that fails (an unreadable file, a
 scan that does not reconstruct, a bug) is reported with its error and does not
 stop the others.
 
-Unlike the rest of :mod:`lumiform.inspect` this module reads files (it is the
-batch runner around :func:`lumiform.inspect.inspect_heightmap`, like
-:mod:`lumiform.pipeline` for reconstruction), so ``lumiform.inspect`` does not
-import it.
+Each item runs :func:`lumiform.pipeline.inspect_source`, as ``lumiform
+inspect`` does; :mod:`lumiform.inspect` itself stays pure judgement and reads
+no files.
 
 ::
 
-    from lumiform.inspect.batch import run_batch
-    from lumiform.io.store import open_store
+    from lumiform.pipeline.batch import run_batch
+    from lumiform.store import open_store
     with open_store("results.db") as store:
         report = run_batch("scans/", "part.toml", workers=2, store=store)
     report.exit_code          # 0 all PASS, 1 any FAIL, 2 any error
@@ -36,7 +35,6 @@ import functools
 import json
 import multiprocessing
 import os
-import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -48,32 +46,20 @@ from typing import Any
 
 from lumiform.errors import InputError, LumiformError
 from lumiform.inspect import (
-    GoldenModel,
     InspectionResult,
-    Recipe,
-    check_rig,
-    inspect_heightmap,
 )
-from lumiform.io import (
-    atomic_write_bytes,
-    read_heightmap,
-    read_recipe,
-    read_scan,
-    reference_for,
-    result_json,
-)
-from lumiform.io._atomic import is_temporary_name
+from lumiform.io._atomic import atomic_write_bytes, is_temporary_name
 from lumiform.io.formats import HEIGHTMAP_SUFFIXES
 from lumiform.io.scan import SCAN_TOML
-from lumiform.io.store import Store
-from lumiform.types import HeightMap, Scan
+from lumiform.pipeline.inspection import inspect_source
+from lumiform.store.files import read_recipe, result_json
+from lumiform.store.sql import Store
 
 __all__ = [
     "STATUSES",
     "BatchItem",
     "BatchReport",
     "find_inputs",
-    "inspect_source",
     "run_batch",
 ]
 
@@ -222,105 +208,6 @@ def find_inputs(
 
 # ---------------------------------------------------------------------- one item
 
-_references: dict[tuple[Any, ...], HeightMap | GoldenModel | None] = {}
-_references_lock = threading.Lock()
-
-
-def _reference_key(recipe: Recipe, hm: HeightMap) -> tuple[Any, ...] | None:
-    """Cache key of the recipe's reference in this process (None: do not cache)."""
-    spec = recipe.reference
-    if spec is None:
-        return None
-    name = spec.cad or spec.heightmap or spec.golden_model
-    if name is None:
-        return None
-    path = Path(recipe.base_dir) / name
-    try:
-        st = path.stat()
-    except OSError:
-        return None  # reference_for reports the missing file
-    key: tuple[Any, ...] = (recipe.content_hash, str(path.resolve()), st.st_mtime_ns, st.st_size)
-    if spec.cad is not None:  # rendered on the measured grid
-        key += (hm.shape, hm.pixel_size_mm)
-    return key
-
-
-def _reference(recipe: Recipe, hm: HeightMap) -> HeightMap | GoldenModel | None:
-    key = _reference_key(recipe, hm)
-    if key is None:
-        return reference_for(recipe, hm)
-    with _references_lock:
-        if key not in _references:
-            if len(_references) >= 8:  # a long-lived worker sees several recipes
-                _references.pop(next(iter(_references)))
-            _references[key] = reference_for(recipe, hm)
-        return _references[key]
-
-
-def inspect_source(
-    source: str | os.PathLike[str],
-    recipe: Recipe,
-    /,
-    *,
-    progress: Callable[[str], None] | None = None,
-) -> tuple[InspectionResult, HeightMap, Scan | None]:
-    """Inspect one scan folder (reconstructed as the recipe says) or height map file.
-
-    Scans of any modality are reconstructed by
-    :func:`lumiform.pipeline.reconstruct_heightmap`.
-
-    What ``lumiform inspect SOURCE`` and every item of ``inspect-batch`` do
-    before writing anything: a scan from another rig than the recipe's
-    ``[rig]`` is refused (:func:`lumiform.inspect.check_rig`) before the slow
-    reconstruction.
-
-    Parameters
-    ----------
-    source : path
-        A scan folder or a height map file.
-    recipe : Recipe
-    progress : callable, keyword-only, optional
-        ``progress(message)`` at each stage of the reconstruction of a scan.
-
-    Returns
-    -------
-    result : InspectionResult
-    heightmap : HeightMap
-        The measured map (reconstructed from a scan).
-    scan : Scan or None
-        The scan, when `source` is a scan folder.
-
-    Raises
-    ------
-    InputError
-        Unreadable source, a scan from another rig, or a reference that does
-        not fit the measured grid.
-    """
-    from lumiform import pipeline
-
-    path = Path(source)
-    scan = read_scan(path) if path.is_dir() else None
-    if scan is not None:
-        height, width = scan.images.shape[1:3]
-        check_rig(recipe, scan.meta, resolution_px=(width, height), what=f"scan {path}")
-        options: dict[str, Any] = {} if progress is None else {"progress": progress}
-        hm = pipeline.reconstruct_heightmap(
-            scan,
-            method=recipe.reconstruction.method,
-            integration=recipe.reconstruction.integrator,
-            near_light=recipe.reconstruction.near_light,
-            **options,
-        )
-    else:
-        hm = read_heightmap(path)
-    result = inspect_heightmap(
-        hm,
-        recipe,
-        reference=_reference(recipe, hm),
-        scan_meta=None if scan is None else scan.meta,
-    )
-    return result, hm, scan
-
 
 def _inspect_task(source: str, recipe_path: str, report_dir: str | None = None) -> BatchItem:
     """Inspect one input in a worker; never raises (an error becomes an ERROR item).
@@ -356,7 +243,7 @@ def _inspect_task(source: str, recipe_path: str, report_dir: str | None = None) 
     )
     if report_dir is None:
         return item
-    from lumiform.io.report import write_report
+    from lumiform.report.write import write_report
 
     page = Path(report_dir) / f"{part_id}.html"
     try:
@@ -426,7 +313,7 @@ def _local(
     # never fork: the caller may run threads (a progress bar, a Dask client)
     ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if ctx.get_start_method() == "forkserver":
-        ctx.set_forkserver_preload(["lumiform.inspect.batch"])
+        ctx.set_forkserver_preload(["lumiform.pipeline.batch"])
     pending = list(sources)
     for _attempt in range(2):
         broken: list[str] = []
@@ -545,13 +432,13 @@ def run_batch(
         Address of a Dask distributed scheduler (``tcp://host:8786``): the
         items run on its workers instead.
     store : Store, optional
-        Records every inspected item (:func:`lumiform.io.store.open_store`),
+        Records every inspected item (:func:`lumiform.store.open_store`),
         from this process only, one transaction per item as it finishes.
     out_dir : str or os.PathLike, optional
         Writes ``<part>.json`` per inspected item and ``batch.json`` (the report).
     report_dir : str or os.PathLike, optional
         Writes each inspected item's HTML report, ``<part>.html`` with its
-        figures folder (:func:`lumiform.io.report.write_report`), from the worker
+        figures folder (:func:`lumiform.report.write.write_report`), from the worker
         that holds its maps (with `scheduler`: a folder every worker can write).
     progress : callable, optional
         ``progress(item, done, total)`` after each item (in this process).

@@ -19,8 +19,8 @@ What :func:`run_inspection_demo` does, all seeded:
 4. **Inspection** with :data:`DEMO_RECIPE` (one defect rule for every kind,
    ≥ 1 mm² and ≥ 0.05 mm; the height 25 ± 0.1 mm; the recipe's ``[rig]``
    names the grid), a report per part (HTML + PNG figures,
-   :func:`lumiform.io.report.write_report`), the result as JSON, and every
-   result in the SQLite results store :class:`lumiform.io.store.ResultStore`.
+   :func:`lumiform.report.write.write_report`), the result as JSON, and every
+   result in the SQLite results store :class:`lumiform.store.ResultStore`.
 
 The output folder is built under a temporary name and renamed into place at
 the end (:func:`lumiform.io.atomic_folder`), so an interrupted demo leaves no
@@ -282,7 +282,8 @@ def run_inspection_demo(
         earlier demo's folder, or it cannot be written (nothing is left behind).
     """
     from lumiform import io as lio
-    from lumiform.io.report import write_report
+    from lumiform import store as lstore
+    from lumiform.report.write import write_report
 
     target = Path(out)
     if overwrite and target.exists() and not (target / "demo.json").is_file():
@@ -330,7 +331,7 @@ def run_inspection_demo(
     rows: list[tuple[Any, dict[str, Any]]] = []
     with lio.atomic_folder(target, overwrite=overwrite) as tmp:
         lio.atomic_write_bytes(tmp / "recipe.toml", DEMO_RECIPE.encode("utf-8"))
-        lio.write_golden_model(tmp / "golden.npz", model)
+        lstore.write_golden_model(tmp / "golden.npz", model)
         for number, defects in enumerate(plan, start=1):
             part_id = f"part-{number:0{width}d}"
             progress(f"inspecting {part_id} of {n_parts}")
@@ -343,7 +344,7 @@ def run_inspection_demo(
                 "result": f"results/{part_id}.json",
             }
             lio.write_heightmap_tiff(tmp / paths["heightmap"], hm)
-            lio.write_result(tmp / paths["result"], result)
+            lstore.write_result(tmp / paths["result"], result)
             write_report(
                 tmp / paths["report"],
                 result,
@@ -383,7 +384,7 @@ def run_inspection_demo(
                 )
             )
         progress("recording the results in results.sqlite")
-        with lio.ResultStore(tmp / "results.sqlite") as store:
+        with lstore.ResultStore(tmp / "results.sqlite") as store:
             store.add_many(rows)
         demo = InspectionDemo(
             out=target,

@@ -80,7 +80,7 @@ def read_reference(recipe: Recipe, /) -> HeightMap | GoldenModel | None:
     if ref.cad is not None:
         raise InputError(
             f"{recipe.source}: [reference] cad = {ref.cad!r} is rendered on the measured "
-            "map's grid; load it with lumiform.io.results.reference_for(recipe, heightmap)."
+            "map's grid; load it with lumiform.store.files.reference_for(recipe, heightmap)."
         )
     if ref.heightmap is not None:
         return read_heightmap(base / ref.heightmap)

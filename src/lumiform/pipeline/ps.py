@@ -1,9 +1,11 @@
-"""How the stages chain: scan → reconstruction → height map → measurement.
+"""Photometric stereo, chained: scan → light directions → normals → height map.
 
-This is the one module that knows the order of the stages (DESIGN.md); the
-command-line program calls it and nothing else. Every function takes plain data
-and returns frozen records; options that change a result are recorded in the
-height map's ``meta`` so the result says how it was made.
+Light directions come from the scan's chrome-sphere frame (or the directions
+recorded in ``scan.toml``), the normals from :func:`lumiform.photometric.solve`
+(or the near-light solver), the heights from
+:func:`lumiform.integrate.integrate_normals`; the base plane is levelled and a
+Z scale applied from a known height when asked. Options that change a result
+are recorded in the height map's ``meta`` so the result says how it was made.
 """
 
 from __future__ import annotations
@@ -16,21 +18,19 @@ from typing import Any
 
 import numpy as np
 
-from lumiform import calibrate, integrate, measure, nearlight, photometric
+from lumiform import calibrate, integrate, measure, photometric
 from lumiform import io as lio
 from lumiform._checks import check_choice
 from lumiform.errors import CalibrationError, InputError
 from lumiform.measure import PartDimensions, Plane
+from lumiform.photometric import nearlight
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
-    "DemoResult",
     "PsReconstruction",
     "light_directions",
     "measurement_table",
-    "reconstruct_heightmap",
     "reconstruct_ps",
-    "run_demo",
     "write_reconstruction",
 ]
 
@@ -126,7 +126,7 @@ def reconstruct_ps(
         Subtract the base plane fitted on the image border.
     near_light : bool
         Model the lights as calibrated point sources with inverse-square
-        falloff (:func:`lumiform.nearlight.solve_near`, Quéau et al. 2018)
+        falloff (:func:`lumiform.photometric.nearlight.solve_near`, Quéau et al. 2018)
         instead of distant lights. Needs chrome-sphere captures at two or more
         positions (roles ``chrome_sphere``, ``chrome_sphere_1``, …) and uses a
         ``flat_target`` capture for the light intensities when there is one.
@@ -176,70 +176,6 @@ def reconstruct_ps(
     }
     heightmap, plane = _finish(HeightMap(z, size, meta), level, known_height_mm, progress)
     return PsReconstruction(heightmap, result, dirs, source, plane)
-
-
-def reconstruct_heightmap(
-    scan: Scan,
-    /,
-    *,
-    method: str = "ls",
-    integration: str = "dct",
-    near_light: bool = False,
-    progress: Progress = _quiet,
-) -> HeightMap:
-    """Reconstruct any scan into a metric height map, by the scan's modality.
-
-    ``photometric_stereo`` → :func:`reconstruct_ps` (with `method`,
-    `integration`, `near_light`); ``structured_light`` →
-    :func:`lumiform.pipeline_sl.reconstruct_sl` (the seed's model stored in
-    the scan); ``color_ring`` / ``color_sectors`` →
-    :func:`lumiform.colorring_pipeline.reconstruct_ring_scan` (calibrated from
-    the scan's own targets, fast solver). This is what an inspection recipe
-    runs on a scan folder.
-
-    Parameters
-    ----------
-    scan : Scan
-    method, integration, near_light : keyword-only
-        Photometric-stereo options; other modalities ignore them.
-    progress : callable, keyword-only, optional
-        Called with a short message before each stage.
-
-    Returns
-    -------
-    HeightMap
-
-    Raises
-    ------
-    InputError
-        A modality lumiform cannot reconstruct, or bad images.
-    CalibrationError
-        The scan lacks what its modality needs to be calibrated.
-    """
-    modality = scan.modality or "photometric_stereo"
-    if modality == "photometric_stereo":
-        return reconstruct_ps(
-            scan,
-            method=method,
-            integration=integration,
-            near_light=near_light,
-            progress=progress,
-        ).heightmap
-    if modality == "structured_light":
-        from lumiform import pipeline_sl
-
-        progress("decoding structured light")
-        return pipeline_sl.reconstruct_sl(scan).heightmap
-    if modality in ("color_ring", "color_sectors"):
-        from lumiform import colorring_pipeline
-
-        progress("calibrating the ring and solving")
-        return colorring_pipeline.reconstruct_ring_scan(scan)[0]
-    raise InputError(
-        f"the scan's modality {modality!r} is not one lumiform reconstructs; expected "
-        "'photometric_stereo', 'structured_light', 'color_ring' or 'color_sectors' "
-        "(scan.toml [rig] modality)."
-    )
 
 
 def _finish(
@@ -373,45 +309,3 @@ def write_reconstruction(
             tmp / "results.json", (json.dumps(results, indent=2) + "\n").encode()
         )
     return target
-
-
-@dataclass(frozen=True)
-class DemoResult:
-    """What :func:`run_demo` produced."""
-
-    scan: Scan
-    reconstruction: PsReconstruction
-    dimensions: PartDimensions
-    table: dict[str, dict[str, float | None]]
-    light_error_deg: float
-
-
-def run_demo(
-    *, part: str = "pyramid-50", seed: int = 0, progress: Progress = _quiet
-) -> DemoResult:
-    """The seed's experiment on the simulated rig, end to end.
-
-    Simulates `part` (the 50 × 50 × 25 mm pyramid by default) on the 4-segment
-    ring rig with camera noise, calibrates the lights from a simulated chrome
-    sphere (never from the simulator's truth), reconstructs, levels, measures
-    and compares with the nominal size (seed Table 7, Eq. 34).
-
-    Returns
-    -------
-    DemoResult
-        Also carries the mean angle between the calibrated light directions and
-        the simulator's, as a check of the calibration (not used by it).
-    """
-    from lumiform import sim
-
-    progress(f"simulating {part} on the 4-segment ring rig")
-    rig = sim.PhotometricRig()
-    scan = sim.simulate_ps_scan(part, rig=rig, seed=seed)
-    reconstruction = reconstruct_ps(scan, progress=progress)
-    progress("measuring width, length and height")
-    dims = measure.part_dimensions(reconstruction.heightmap)
-    table = measurement_table(dims, dict(scan.meta["part"]))
-    truth_dirs = rig.ring.distant_directions()
-    cos = np.clip(np.sum(truth_dirs * reconstruction.light_dirs, axis=1), -1.0, 1.0)
-    light_error = float(np.degrees(np.arccos(cos)).mean())
-    return DemoResult(scan, reconstruction, dims, table, light_error)

@@ -12,7 +12,7 @@ given, the per-pixel problem is one unknown from three channels, well
 conditioned where the joint ``(h, θ)`` solve is not (see
 :func:`lumiform.colorring.conditioning`); the height itself comes from the
 tilt field (:func:`lumiform.colorring.height_from_tilt`), and two passes make
-the prior consistent with it (:mod:`lumiform.colorring_reconstruct`).
+the prior consistent with it (:mod:`lumiform.colorring.reconstruct`).
 
 The inversion is a compiled loop (numba, no fastmath), about 90 table
 curves of 3 channels per pixel: median 1.6 s for 786 432 pixels (1024 × 768)
@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from lumiform._checks import check_positive
-from lumiform.colorring import ColorRingRig, _arrays, _ring_model
+from lumiform.colorring.model import ColorRingRig, _arrays, _ring_model
 from lumiform.errors import InputError
 
 __all__ = ["RingTable", "build_ring_table", "invert_table"]

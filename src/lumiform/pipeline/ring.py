@@ -9,7 +9,7 @@ calibration starts from and the two targets' sizes. The reconstruction
 always calibrates from the scan's own targets
 (:func:`lumiform.calibrate.colorring.calibrate_ring`); nothing is read from
 the simulator. ``modality = "color_sectors"`` scans (three coloured lights,
-:mod:`lumiform.colorsectors`) hold ``part`` and ``sphere``.
+:mod:`lumiform.colorring.sectors`) hold ``part`` and ``sphere``.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ import numpy as np
 
 from lumiform import io as lio
 from lumiform._checks import check_choice
-from lumiform.calibrate.colorring import calibrate_ring
-from lumiform.colorring import ColorRingRig
-from lumiform.colorring_reconstruct import SOLVERS, reconstruct_ring
-from lumiform.colorsectors import calibrate_sectors, reconstruct_sectors
+from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
+from lumiform.colorring.model import ColorRingRig
+from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
+from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
@@ -179,7 +179,7 @@ def reconstruct_ring_scan(
     scan : Scan
         A ``color_ring`` or ``color_sectors`` scan (see the module notes).
     solver : {"fast", "pixel", "region"}
-        For ``color_ring`` scans (:func:`lumiform.colorring_reconstruct.reconstruct_ring`).
+        For ``color_ring`` scans (:func:`lumiform.colorring.reconstruct.reconstruct_ring`).
     passes : int
         Table passes of the fast solver.
     integration, sense : str

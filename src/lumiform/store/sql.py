@@ -1,18 +1,6 @@
-"""Results store: every inspection as one row of a database table.
+"""The SQL both results-store backends share: the table, the rows, the queries.
 
-One interface, :class:`Store`, and two backends:
-
-* :class:`SQLiteStore` (also named :class:`ResultStore`, its first name): an
-  embedded SQLite file, the default — nothing to install or run;
-* :class:`~lumiform.io.store_postgres.PostgresStore`: a PostgreSQL server, for
-  several stations writing to one database (``pip install 'lumiform[postgres]'``).
-
-:func:`open_store` picks the backend from a path or a URL: a path,
-``sqlite:///relative.db`` or ``sqlite:////absolute.db`` open SQLite;
-``postgresql://user:password@host:5432/db`` opens PostgreSQL (any libpq URL:
-``?sslmode=require``, ``?options=-csearch_path%3Dline3`` for a schema of its own).
-
-One table, ``inspections``, the same in both::
+One table, ``inspections``, the same in SQLite and PostgreSQL::
 
     id           integer primary key   -- assigned on insert, never reused
     time         TEXT    ISO 8601 UTC  -- "2026-01-31T08:15:02.123456Z", sorts by time
@@ -20,68 +8,41 @@ One table, ``inspections``, the same in both::
     recipe_name  TEXT
     recipe_hash  TEXT                  -- Recipe.content_hash ("sha256:…")
     verdict      TEXT                  -- "PASS" / "FAIL"
-    result       TEXT                  -- the whole result as JSON (lumiform.io.results)
+    result       TEXT                  -- the whole result as JSON (lumiform.store.files)
     scan_path    TEXT                  -- optional: raw scan, report (NULL if not given)
     report_path  TEXT
 
 with indexes on ``recipe_hash``, ``verdict`` and ``time``. Every write is one
 transaction: an exception, a crash or a lost connection in the middle of
 :meth:`Store.add_many` leaves none of its rows, and the rows committed before
-stay readable.
-
-::
-
-    from lumiform.io.store import open_store
-    with open_store("results.db") as store:       # or "postgresql://…"
-        row_id = store.add(result, part_id="A-0042")
-        fails = store.query(verdict="FAIL", recipe_hash=recipe.content_hash)
-        again = store.rejudge(new_recipe)          # [(stored row, new result), ...]
-
-Every problem a user can cause — a file that is not a lumiform store, a damaged
-database, a location that cannot be written, a full disk, a server that cannot
-be reached, a wrong password — raises :class:`~lumiform.errors.InputError`
-naming the store, the problem and the fix.
+stay readable. :class:`Store` is the interface callers use; ``_SQLStore``
+holds the queries, and each backend supplies its connection and its errors.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import math
 import os
-import sqlite3
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol, Self, runtime_checkable
 
 from lumiform.errors import InputError
 from lumiform.inspect import InspectionResult, Recipe, rejudge
-from lumiform.io._atomic import atomic_write_bytes
-from lumiform.io.results import result_json
+from lumiform.store.files import result_json
 
-__all__ = [
-    "APPLICATION_ID",
-    "DEFAULT_STORE",
-    "SCHEMA_VERSION",
-    "ResultStore",
-    "SQLiteStore",
-    "Store",
-    "StoredInspection",
-    "default_store",
-    "open_store",
-    "write_results_csv",
-]
+__all__ = ["APPLICATION_ID", "SCHEMA_VERSION", "Store", "StoredInspection"]
+
 
 #: ``PRAGMA application_id`` of a lumiform SQLite store ("LFRS").
 APPLICATION_ID = 0x4C465253
+
+
 #: Version of the schema written by this module (``PRAGMA user_version`` in SQLite).
 SCHEMA_VERSION = 1
-#: The store the command line uses without ``--store`` (and without ``$LUMIFORM_STORE``).
-DEFAULT_STORE = "lumiform-results.db"
+
 
 _SCHEMA = f"""
 BEGIN IMMEDIATE;
@@ -104,24 +65,17 @@ PRAGMA user_version = {SCHEMA_VERSION};
 COMMIT;
 """
 
+
 _COLUMNS = "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
+
+
 _INSERT = (
     "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, "
     "verdict, result, scan_path, report_path) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"
 )
+
+
 _FIELDS = frozenset({"part_id", "time", "scan_path", "report_path"})
-
-
-def default_store() -> str:
-    """The store used when none is named: ``$LUMIFORM_STORE``, else :data:`DEFAULT_STORE`.
-
-    Examples
-    --------
-    >>> import os
-    >>> default_store() == os.environ.get("LUMIFORM_STORE", "lumiform-results.db")
-    True
-    """
-    return os.environ.get("LUMIFORM_STORE") or DEFAULT_STORE
 
 
 @dataclass(frozen=True)
@@ -583,312 +537,3 @@ class _SQLStore:
                 for row, new in out
             )
         return out
-
-
-class SQLiteStore(_SQLStore):
-    """An SQLite file of inspection results (see the module documentation).
-
-    Every write is one SQLite transaction (rollback journal, ``synchronous =
-    FULL``); a process killed in the middle leaves a hot journal that the next
-    open rolls back. ``application_id`` marks the file as a lumiform store.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The database file; created with its table when missing (its folder
-        must exist). ``":memory:"`` keeps the store in memory.
-    readonly : bool
-        Open for queries only (the file must exist); writes raise InputError.
-
-    Raises
-    ------
-    InputError
-        The file is not a SQLite database or not a lumiform store, is damaged,
-        or cannot be created or opened (missing or read-only folder).
-
-    Examples
-    --------
-    >>> with SQLiteStore(":memory:") as store:
-    ...     store.count()
-    0
-    """
-
-    def __init__(self, path: str | os.PathLike[str], /, *, readonly: bool = False) -> None:
-        self.path = str(path)
-        self.location = self.path
-        self.readonly = bool(readonly)
-        memory = self.path == ":memory:"
-        p = Path(self.path)
-        if not memory:
-            if p.is_dir():
-                raise InputError(f"{p} is a folder; give the path of the database file.")
-            if readonly and not p.is_file():
-                raise InputError(f"{p}: no results store there to open read-only.")
-            if not readonly and not p.exists() and not p.parent.is_dir():
-                raise InputError(
-                    f"{p}: the folder {p.parent} does not exist; create it or choose another path."
-                )
-        try:
-            if memory:
-                conn = sqlite3.connect(":memory:", isolation_level=None)
-            else:
-                mode = "ro" if readonly else "rwc"
-                conn = sqlite3.connect(
-                    f"{p.resolve().as_uri()}?mode={mode}", uri=True, isolation_level=None
-                )
-        except sqlite3.Error as err:
-            raise InputError(
-                f"{p}: cannot open the results store ({err}); check that the location "
-                "exists and is writable."
-            ) from None
-        self._conn: sqlite3.Connection | None = conn
-        try:
-            self._prepare()
-        except InputError:
-            conn.close()
-            self._conn = None
-            raise
-        except sqlite3.Error as err:
-            conn.close()
-            self._conn = None
-            raise self._error(err, "open") from None
-
-    # ------------------------------------------------------------------ set-up
-
-    def _prepare(self) -> None:
-        conn = self._connection()
-        conn.execute("PRAGMA busy_timeout = 10000")
-        app = conn.execute("PRAGMA application_id").fetchone()[0]
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        if app == 0 and not tables:
-            if self.readonly:
-                raise InputError(f"{self.path}: an empty database, not a results store.")
-            conn.execute("PRAGMA journal_mode = DELETE")
-            try:  # table, indexes and the header marks in one transaction
-                conn.executescript(_SCHEMA)
-            except BaseException:
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
-                raise
-        elif app != APPLICATION_ID or "inspections" not in tables:
-            raise InputError(
-                f"{self.path} is an SQLite database but not a lumiform results store "
-                f"(application_id {app:#x}, tables {sorted(tables)}); choose another file."
-            )
-        else:
-            version = conn.execute("PRAGMA user_version").fetchone()[0]
-            if version > SCHEMA_VERSION:
-                raise InputError(
-                    f"{self.path}: results store schema {version} is newer than this "
-                    f"lumiform's ({SCHEMA_VERSION}); update lumiform."
-                )
-        if not self.readonly:
-            conn.execute("PRAGMA synchronous = FULL")
-
-    def _connection(self) -> sqlite3.Connection:
-        if self._conn is None:
-            raise InputError(f"the results store {self.path} is closed.")
-        return self._conn
-
-    def _error(self, err: sqlite3.Error, doing: str) -> InputError:
-        text = str(err)
-        low = text.lower()
-        if "not a database" in low or "malformed" in low or "corrupt" in low:
-            hint = "the file is damaged or not an SQLite database; restore it from a backup"
-        elif "readonly" in low or "read-only" in low:
-            hint = "the store or its folder is read-only; open it with readonly=True to query"
-        elif "full" in low:
-            hint = "the disk is full; free space (nothing of this write was stored)"
-        elif "unable to open" in low:
-            hint = "check that the location exists and is writable"
-        elif "locked" in low or "busy" in low:
-            hint = "another process holds a write lock; try again"
-        else:
-            hint = "nothing of this write was stored" if doing == "write" else "see the message"
-        return InputError(f"{self.path}: cannot {doing} the results store ({text}); {hint}.")
-
-    # ------------------------------------------------------------------ backend hooks
-
-    def close(self) -> None:
-        """Close the connection (idempotent)."""
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
-
-    def __repr__(self) -> str:
-        return f"SQLiteStore({self.path!r}, readonly={self.readonly})"
-
-    def _fetch(self, sql: str, args: Sequence[Any]) -> list[tuple[Any, ...]]:
-        try:
-            return self._connection().execute(sql, list(args)).fetchall()
-        except sqlite3.Error as err:
-            raise self._error(err, "read") from None
-
-    def _insert(self, rows: Iterator[tuple[Any, ...]]) -> list[int]:
-        conn = self._connection()
-        ids: list[int] = []
-        try:
-            conn.execute("BEGIN IMMEDIATE")
-        except sqlite3.Error as err:
-            raise self._error(err, "write") from None
-        try:
-            for row in rows:
-                cur = conn.execute(_INSERT, row)
-                ids.append(int(cur.lastrowid or 0))
-            conn.execute("COMMIT")
-        except BaseException as err:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
-            if isinstance(err, sqlite3.Error):
-                raise self._error(err, "write") from None
-            raise
-        return ids
-
-    def check(self) -> None:
-        """Run SQLite's integrity check; InputError naming the problem if it fails."""
-        try:
-            rows = self._connection().execute("PRAGMA integrity_check").fetchall()
-        except sqlite3.Error as err:
-            raise self._error(err, "check") from None
-        if [r[0] for r in rows] != ["ok"]:
-            raise InputError(
-                f"{self.path}: the results store is damaged: {'; '.join(r[0] for r in rows)}."
-            )
-
-
-#: The SQLite store under its first name (kept for existing code).
-ResultStore = SQLiteStore
-
-_POSTGRES_SCHEMES = ("postgresql://", "postgres://", "postgresql+psycopg://")
-
-
-def open_store(location: str | os.PathLike[str], /, *, readonly: bool = False) -> Store:
-    """Open the results store at a path or URL.
-
-    Parameters
-    ----------
-    location : str or os.PathLike
-        A file path or ``sqlite:///relative.db`` / ``sqlite:////absolute.db``
-        (``sqlite:///:memory:`` in memory): :class:`SQLiteStore`.
-        ``postgresql://user:password@host:port/database`` (also ``postgres://``):
-        :class:`~lumiform.io.store_postgres.PostgresStore`.
-    readonly : bool
-        Open for queries only.
-
-    Returns
-    -------
-    Store
-        Use it as a context manager to close it.
-
-    Raises
-    ------
-    InputError
-        An unknown URL scheme, or the backend's errors (see the classes).
-
-    Examples
-    --------
-    >>> with open_store("sqlite:///:memory:") as store:
-    ...     type(store).__name__, store.count()
-    ('SQLiteStore', 0)
-    """
-    text = os.fspath(location)
-    if not isinstance(text, str):
-        raise InputError(f"a store location must be a path or URL text; got {location!r}.")
-    if text.startswith(_POSTGRES_SCHEMES):
-        from lumiform.io.store_postgres import PostgresStore
-
-        return PostgresStore(text, readonly=readonly)
-    if text.startswith("sqlite://"):
-        rest = text[len("sqlite://") :]
-        if rest in ("", "/"):
-            rest = "/:memory:"
-        if not rest.startswith("/"):
-            raise InputError(
-                f"{text!r}: an SQLite URL is sqlite:///relative/path.db or "
-                "sqlite:////absolute/path.db (three or four slashes)."
-            )
-        return SQLiteStore(rest[1:], readonly=readonly)
-    if "://" in text:
-        scheme = text.split("://", 1)[0]
-        raise InputError(
-            f"{text!r}: unknown store URL scheme {scheme!r}; use a file path, sqlite:///…, "
-            "or postgresql://user:password@host:port/database."
-        )
-    return SQLiteStore(text, readonly=readonly)
-
-
-# ---------------------------------------------------------------------- CSV export
-
-_CSV_FIXED = (
-    "id",
-    "time",
-    "part_id",
-    "recipe_name",
-    "recipe_hash",
-    "verdict",
-    "n_defects",
-    "reasons",
-    "scan_path",
-    "report_path",
-)
-
-
-def _csv_value(value: Any) -> Any:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ""
-    return value
-
-
-def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspection], /) -> int:
-    """Write stored inspections as CSV, atomically; returns the number of rows.
-
-    Columns: ``id, time, part_id, recipe_name, recipe_hash, verdict, n_defects,
-    reasons, scan_path, report_path`` and one column per measurement name (in
-    the order they first appear; empty where a row has none or it could not be
-    measured). Floats keep every digit (``repr``); ``reasons`` joins the failed
-    judgements with ``"; "``.
-
-    Raises
-    ------
-    InputError
-        The file cannot be written (nothing is left half-written), or a stored
-        result is damaged.
-
-    Examples
-    --------
-    >>> import tempfile, pathlib
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     n = write_results_csv(pathlib.Path(d) / "r.csv", [])
-    ...     (pathlib.Path(d) / "r.csv").read_text().strip()
-    'id,time,part_id,recipe_name,recipe_hash,verdict,n_defects,reasons,scan_path,report_path'
-    """
-    records = []
-    names: dict[str, None] = {}
-    for row in rows:
-        result = row.result
-        records.append((row, result))
-        for name in result.measurements:
-            names.setdefault(name, None)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow([*_CSV_FIXED, *names])
-    for row, result in records:
-        writer.writerow(
-            [
-                row.id,
-                row.time,
-                row.part_id,
-                row.recipe_name,
-                row.recipe_hash,
-                row.verdict,
-                len(result.defects),
-                "; ".join(result.reasons),
-                _csv_value(row.scan_path),
-                _csv_value(row.report_path),
-                *(_csv_value(result.measurements.get(name)) for name in names),
-            ]
-        )
-    atomic_write_bytes(path, buf.getvalue().encode("utf-8"))
-    return len(records)

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from lumiform import _ps_kernels
 from lumiform._checks import (
     as_float,
     check_choice,
@@ -32,6 +31,7 @@ from lumiform._checks import (
     shape_str,
 )
 from lumiform.errors import InputError
+from lumiform.photometric import _kernels as _ps_kernels
 from lumiform.types import PhotometricResult
 
 __all__ = ["METHODS", "check_light_geometry", "solve"]
@@ -144,7 +144,7 @@ def _ls_operator(light_dirs: np.ndarray, dtype: np.dtype[Any]) -> np.ndarray:
 def _least_squares_gray(
     intensities: np.ndarray, light_dirs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Gray least squares in one compiled pass (:func:`lumiform._ps_kernels.least_squares_gray`).
+    """Gray least squares in one compiled pass (:func:`._kernels.least_squares_gray`).
 
     Returns normals (N, 3), albedo (N,), residual (N,), valid (N,), the largest
     measurement of each light ``peaks`` (K,) and ``finite`` (False when the albedo, or
@@ -491,7 +491,7 @@ def _robust_kernel(
     *,
     states: bool,
 ) -> tuple[np.ndarray, ...]:
-    """Run :func:`lumiform._ps_kernels.robust_gray` on gray `gray` (K, n).
+    """Run :func:`lumiform.photometric._kernels.robust_gray` on gray `gray` (K, n).
 
     ``states=True``: returns the fit state ``G`` (3, n), ``ok``, ``usable``, ``inlier``
     after ``len(scales)`` reweighting iterations. Otherwise normals (n, 3), albedo,
@@ -669,7 +669,7 @@ def solve(
        changes.
 
     Gray ``"ls"`` and ``"robust"`` run as compiled per-pixel kernels
-    (``lumiform._ps_kernels``, numba; compiled on first use and cached on disk):
+    (``lumiform.photometric._kernels``, numba; compiled on first use and cached on disk):
     ``"ls"`` in one pass over the stack; ``"robust"`` first runs the pixels of the
     robust-scale sample iteration by iteration to get the scale of every
     iteration (a pixel depends on the others only through that scale), then every

@@ -11,7 +11,8 @@ with ``L`` the light directions (rows), ``e`` their powers, ``X`` the
 camera's channel crosstalk and ``ρ_a`` the albedo (Hernández, Vogiatzis,
 Brostow, Stenger and Cipolla, ICCV 2007, Eq. 2: the "colour-channel linear
 model"). ``M`` is calibrated once, by linear least squares, from a sphere of
-known size (known normals) — the crosstalk is inside it, never assumed.
+known size (known normals; :func:`lumiform.calibrate.calibrate_sectors`) — the
+crosstalk is inside it, never assumed.
 Then ``n = M⁻¹ I / |M⁻¹ I|`` per pixel, and the normals go to
 :func:`lumiform.integrate.integrate_normals` like photometric stereo's.
 Pixels where a light does not reach (attached shadow), saturated or dark are
@@ -30,18 +31,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from lumiform import integrate
 from lumiform._checks import check_mask
-from lumiform.colorring import _check_image
-from lumiform.errors import CalibrationError, InputError
-from lumiform.sim.parts import SphereCap, render_truth
+from lumiform.colorring.model import _check_image
+from lumiform.errors import CalibrationError
 
 __all__ = [
     "SectorCalibration",
     "SectorResult",
-    "calibrate_sectors",
     "reconstruct_sectors",
     "solve_sectors",
 ]
@@ -79,62 +77,6 @@ class SectorResult:
     valid: np.ndarray
 
 
-def calibrate_sectors(
-    sphere_image: Any,
-    /,
-    *,
-    sphere: SphereCap,
-    pixel_size_mm: tuple[float, float],
-    dark: float = 0.02,
-    saturation: float = 0.999,
-) -> SectorCalibration:
-    """Fit ``M`` of ``I = M n`` to a sphere of known size centred on the axis.
-
-    Linear least squares over the sphere's pixels lit by all three lights;
-    pixels the first fit predicts in (or near) an attached shadow of any light
-    are dropped and the fit repeated.
-
-    Examples
-    --------
-    >>> from lumiform.sim.colorring import render_color_sectors
-    >>> cap = SphereCap(8.0, 6.0)
-    >>> img, _ = render_color_sectors(cap, shape=(60, 80), pixel_size_mm=(0.3, 0.3))
-    >>> cal = calibrate_sectors(img, sphere=cap, pixel_size_mm=(0.3, 0.3))
-    >>> round(float(cal.matrix[0, 2]), 4)  # power 0.8 · sin 60°
-    0.6928
-    """
-    if not isinstance(sphere, SphereCap):
-        raise InputError(f"`sphere` must be a SphereCap of known size; got {sphere!r}.")
-    img = _check_image(sphere_image)
-    shape = (img.shape[0], img.shape[1])
-    px = (float(pixel_size_mm[0]), float(pixel_size_mm[1]))
-    truth = render_truth(sphere, shape, px)
-    use = ndimage.binary_erosion(truth.mask, iterations=1)
-    use &= np.all(img > dark, axis=-1) & np.all(img < saturation, axis=-1)
-    n = truth.normals[use]
-    obs = img[use]
-    if n.shape[0] < 20:
-        raise CalibrationError(
-            f"only {n.shape[0]} usable sphere pixels (need >= 20): check exposure and that the "
-            "sphere is centred on the axis."
-        )
-    keep = np.ones(n.shape[0], bool)
-    for _ in range(3):
-        X, *_ = np.linalg.lstsq(n[keep], obs[keep], rcond=None)
-        pred = n @ X
-        keep = np.all(pred > 2 * dark, axis=-1)
-        if keep.sum() < 20:
-            raise CalibrationError("the sphere is in shadow of a light almost everywhere.")
-    M = X.T
-    if np.linalg.cond(M) > 1e4:
-        raise CalibrationError(
-            f"the fitted colour-channel model is singular (condition {np.linalg.cond(M):.3g}): "
-            "the three lights must come from three different directions."
-        )
-    res = float(np.sqrt(np.mean((n[keep] @ X - obs[keep]) ** 2)) / np.mean(obs[keep]))
-    return SectorCalibration(M, px, shape, res, int(keep.sum()))
-
-
 def solve_sectors(
     image: Any,
     /,
@@ -161,7 +103,7 @@ def solve_sectors(
     if not isinstance(calibration, SectorCalibration):
         raise CalibrationError(
             "no colour-light calibration: capture a sphere of known size under the three "
-            "lights and run lumiform.colorsectors.calibrate_sectors."
+            "lights and run lumiform.calibrate.calibrate_sectors."
         )
     img = _check_image(image)
     shape = (img.shape[0], img.shape[1])
@@ -203,7 +145,9 @@ def reconstruct_sectors(
 
     Examples
     --------
+    >>> from lumiform.calibrate import calibrate_sectors
     >>> from lumiform.sim.colorring import render_color_sectors
+    >>> from lumiform.sim.parts import SphereCap
     >>> cap = SphereCap(8.0, 6.0)
     >>> ball, _ = render_color_sectors(cap, shape=(60, 80), pixel_size_mm=(0.3, 0.3))
     >>> cal = calibrate_sectors(ball, sphere=cap, pixel_size_mm=(0.3, 0.3))

@@ -3,7 +3,7 @@
 Two solvers, one height step. ``solver="pixel"`` is the seed's per-pixel
 solve of Eqs. 13–15 for ``(h, θ)`` (:func:`lumiform.colorring.solve_pixel`,
 Levenberg–Marquardt on the ring-integrated model); ``solver="fast"`` inverts
-the calibrated lookup table (:mod:`lumiform.colorring_table`) for ``θ`` at a
+the calibrated lookup table (:mod:`lumiform.colorring.table`) for ``θ`` at a
 height prior, starting flat (``h = 0``) and then at the height map of the
 previous pass (``passes`` in all). ``solver="region"`` is the seed's Sec. 4.1
 region solver (:func:`lumiform.colorring.solve_fast`). In every case the
@@ -27,17 +27,11 @@ import numpy as np
 from scipy import ndimage
 
 from lumiform._checks import check_choice, check_mask, check_positive
-from lumiform.calibrate.colorring import RingCalibration
-from lumiform.colorring import (
-    _arrays,
-    _check_image,
-    _propagate_sign,
-    _radius_map,
-    height_from_tilt,
-    solve_fast,
-    solve_pixel,
-)
-from lumiform.colorring_table import build_ring_table, invert_table
+from lumiform.colorring.calibration import RingCalibration
+from lumiform.colorring.height import height_from_tilt
+from lumiform.colorring.model import _arrays, _check_image, _radius_map
+from lumiform.colorring.solvers import _propagate_sign, solve_fast, solve_pixel
+from lumiform.colorring.table import build_ring_table, invert_table
 from lumiform.errors import CalibrationError, InputError
 
 __all__ = ["SOLVERS", "RingReconstruction", "part_footprint", "reconstruct_ring"]
@@ -245,7 +239,7 @@ def reconstruct_ring(
 
     Examples
     --------
-    >>> from lumiform.calibrate.colorring import RingCalibration
+    >>> from lumiform.colorring.calibration import RingCalibration
     >>> from lumiform.colorring import ColorRingRig, forward_model
     >>> from lumiform._grid import grid_mm
     >>> rig, px = ColorRingRig(), (0.25, 0.25)

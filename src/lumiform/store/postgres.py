@@ -1,7 +1,7 @@
 """The results store on a PostgreSQL server (several stations, one database).
 
 Same table, same queries and the same errors as the SQLite store
-(:mod:`lumiform.io.store`); open it with
+(:mod:`lumiform.store.sql`); open it with
 ``open_store("postgresql://user:password@host:5432/database")``. Needs psycopg 3
 (``pip install 'lumiform[postgres]'``), imported only when such a store is opened.
 
@@ -28,7 +28,7 @@ from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 from lumiform.errors import InputError
-from lumiform.io.store import _COLUMNS, _INSERT, APPLICATION_ID, SCHEMA_VERSION, _SQLStore
+from lumiform.store.sql import _COLUMNS, _INSERT, APPLICATION_ID, SCHEMA_VERSION, _SQLStore
 
 if TYPE_CHECKING:
     import psycopg

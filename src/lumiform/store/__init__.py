@@ -1,0 +1,55 @@
+"""What the inspection layer keeps: the results database and the recipe, model and result files.
+
+* :mod:`~lumiform.store.sql` — the ``inspections`` table and the queries both
+  backends share, the :class:`Store` interface;
+* :mod:`~lumiform.store.sqlite` — an embedded SQLite file (the default);
+* :mod:`~lumiform.store.postgres` — a PostgreSQL server, for several stations
+  (``pip install 'lumiform[postgres]'``);
+* :mod:`~lumiform.store.backends` — :func:`open_store` picks one from a path or URL;
+* :mod:`~lumiform.store.export` — stored inspections as CSV;
+* :mod:`~lumiform.store.files` — recipe files and their references (height
+  map, CAD, golden model), golden models as ``.npz`` and results as JSON.
+
+It sits above :mod:`lumiform.inspect` (it stores its records) and below the
+pipeline, reports and the station. Every reader raises
+:class:`~lumiform.errors.InputError` naming the file or store, the problem and
+the fix; every file is written atomically.
+"""
+
+from __future__ import annotations
+
+from lumiform.store.backends import DEFAULT_STORE, default_store, open_store
+from lumiform.store.export import write_results_csv
+from lumiform.store.files import (
+    read_golden_model,
+    read_recipe,
+    read_reference,
+    read_result,
+    reference_for,
+    result_json,
+    write_golden_model,
+    write_result,
+)
+from lumiform.store.sql import APPLICATION_ID, SCHEMA_VERSION, Store, StoredInspection
+from lumiform.store.sqlite import ResultStore, SQLiteStore
+
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_STORE",
+    "SCHEMA_VERSION",
+    "ResultStore",
+    "SQLiteStore",
+    "Store",
+    "StoredInspection",
+    "default_store",
+    "open_store",
+    "read_golden_model",
+    "read_recipe",
+    "read_reference",
+    "read_result",
+    "reference_for",
+    "result_json",
+    "write_golden_model",
+    "write_result",
+    "write_results_csv",
+]
