@@ -1,4 +1,4 @@
-"""Accuracy of the photometric-stereo solvers on the real DiLiGenT objects.
+"""Accuracy of the photometric-stereo solvers: real DiLiGenT objects, simulated shiny scenes.
 
 Run with ``.venv/bin/python benchmarks/accuracy_photometric.py``. Every folder under
 ``../shared/data/ps/`` (or ``$LUMIFORM_DATA/ps``) in the DiLiGenT layout with a
@@ -7,6 +7,15 @@ Run with ``.venv/bin/python benchmarks/accuracy_photometric.py``. Every folder u
 0.2989 R + 0.5870 G + 0.1140 B, solve over all lights, mean angular error (MAE, degrees)
 over the mask. The table shows each method's MAE next to the published figures and its
 solve time (best of 3, this machine). Nothing is stored.
+
+The second table (issue 18) is the shiny scenes of :mod:`lumiform.sim.specular`:
+spheres, bump fields and waves (256 × 256, slopes below 42°) under K = 8, 10, 12 lights
+at 45° elevation with Blinn–Phong or Cook–Torrance highlights, where two or three lights
+of a pixel are contaminated (lobe above 1 % of the albedo) at 30–70 % of the pixels and
+every evaluated pixel keeps at least four clean lights. *Oracle*: least squares over each
+pixel's clean lights only. Columns: mean angular error over the evaluation mask, its 95th
+percentile, and the mean over the pixels with 2–3 contaminated lights; the last column is
+``specular`` over the oracle (target: at most 2).
 """
 
 from __future__ import annotations
@@ -21,6 +30,7 @@ from rich.table import Table
 
 from lumiform import photometric
 from lumiform.io.diligent import read_diligent
+from lumiform.sim import specular as shiny
 
 #: Published MAE (degrees) from the DiLiGenT benchmark tables: least squares, and the
 #: best non-learning method as of 2018 (per object, where known here).
@@ -57,10 +67,11 @@ def best_of(fn, repeat: int = 3) -> tuple[float, object]:
 
 
 def main() -> None:
-    console = Console(width=120)
+    console = Console(width=200)
     root = data_root()
     if not root.is_dir():
         console.print(f"[red]no data folder {root}[/red] (set LUMIFORM_DATA)")
+        console.print(specular_scenes_table())
         return
     table = Table(title="lumiform photometric stereo on DiLiGenT (MAE over the mask, degrees)")
     for col in ("object", "method", "K", "pixels", "MAE (°)", "published LS (°)"):
@@ -93,6 +104,47 @@ def main() -> None:
                 f"{seconds * 1e3:.0f}",
             )
     console.print(table)
+    console.print(specular_scenes_table())
+
+
+#: Solvers of the shiny-scene table, in column order.
+SHINY_METHODS = ("ls", "trimmed", "robust", "specular")
+
+
+def specular_scenes_table() -> Table:
+    """The shiny scenes of :mod:`lumiform.sim.specular`, every solver beside the oracle."""
+    table = Table(
+        title="shiny scenes (lumiform.sim.specular): angular error, degrees — "
+        "mean / 95th percentile / mean where 2–3 lights are contaminated"
+    )
+    table.add_column("scene")
+    table.add_column("2–3 contaminated", justify="right")
+    for name in ("oracle", *SHINY_METHODS):
+        table.add_column(name, justify="right")
+    table.add_column("specular / oracle", justify="right")
+    worst = 0.0
+    for seed, config in enumerate(shiny.SPECULAR_SCENES):
+        scene = shiny.render_specular_scene(*config, seed=seed)
+        mask = scene.mask
+        several = scene.n_contaminated[mask] >= 2
+        row = [scene.name, f"{several.mean():.0%}"]
+        means = {}
+        estimates = {"oracle": shiny.oracle_normals(scene)}
+        for method in SHINY_METHODS:
+            result = photometric.solve(scene.images, scene.light_dirs, mask=mask, method=method)
+            estimates[method] = result.normals
+        for name, normals in estimates.items():
+            err = shiny.angular_error_deg(normals, scene.normals, mask)
+            means[name] = float(err.mean())
+            row.append(
+                f"{err.mean():.2f} / {np.percentile(err, 95):.1f} / {err[several].mean():.2f}"
+            )
+        ratio = means["specular"] / means["oracle"]
+        worst = max(worst, ratio)
+        row.append(f"{ratio:.2f}")
+        table.add_row(*row)
+    table.caption = f"largest specular / oracle: {worst:.2f} (target <= 2)"
+    return table
 
 
 if __name__ == "__main__":

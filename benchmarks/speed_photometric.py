@@ -15,7 +15,9 @@ drifts between the table's stages. Nothing is stored.
 
 Targets (issue 3, item 5) on the 2-core reference machine: ``ls`` solve within 3× the
 floor; the whole 4-image reconstruction (``ls`` + ``dct``) under 66 ms (twice as fast as
-a 30 fps camera delivers the four frames); ``robust`` within 10× of ``ls``.
+a 30 fps camera delivers the four frames); ``robust`` within 10× of ``ls``. Issue 18:
+``specular`` (K = 8 only: it needs at least six lights) within 10× of ``ls``, on the
+table's medians and on alternating rounds of ``ls`` and ``specular``.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from rich.console import Console
 from rich.table import Table
 
 import lumiform as lf
+from lumiform.photometric import specular
 
 WIDTH, HEIGHT = 1296, 966
 REPEATS = 21
@@ -38,6 +41,7 @@ ROUNDS = 15  # alternating rounds of floor, ls and robust for the ratio targets
 WHOLE_TARGET_MS = 66.0
 LS_FLOOR_TARGET = 3.0
 ROBUST_LS_TARGET = 10.0
+SPECULAR_LS_TARGET = 10.0  # issue 18, K = 8
 
 
 def median_ms(fn: Callable[[], object], repeat: int = REPEATS) -> float:
@@ -109,6 +113,14 @@ def main() -> None:
                 ROBUST_REPEATS,
             ),
         ]
+        if k >= specular.MIN_LIGHTS:  # issue 18: "specular" within 10x of ls at K = 8
+            rows.append(
+                (
+                    "solve specular",
+                    lambda s=stack, d=dirs: lf.photometric.solve(s, d, method="specular"),
+                    ROBUST_REPEATS,
+                )
+            )
         for m in ("fft", "dct", "poisson"):
             rows.append(
                 (
@@ -152,6 +164,19 @@ def main() -> None:
                 f"{rob:.1f}× (alternating rounds: {alt:.1f}×)",
             )
         )
+        if "solve specular" in ms:
+            t = alternating_ms(
+                [fn for name, fn, _ in rows if name in ("solve ls", "solve specular")]
+            )
+            spec = ms["solve specular"] / ms["solve ls"]
+            alt = float(np.median(t[:, 1] / t[:, 0]))
+            verdicts.append(
+                (
+                    f"K={k}: specular ≤ {SPECULAR_LS_TARGET:g}× ls",
+                    max(spec, alt) <= SPECULAR_LS_TARGET,
+                    f"{spec:.1f}× (alternating rounds: {alt:.1f}×)",
+                )
+            )
         if k == 4:
             whole = ms["whole: solve ls + integrate dct"]
             verdicts.append(

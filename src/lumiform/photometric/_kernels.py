@@ -526,6 +526,78 @@ def _ranks(h, rank):
                 rj[p] += not below
 
 
+def outer_products(dirs):
+    """The unique entries of ``l lᵀ`` of each light, shape (K, 6), in the dtype of `dirs`.
+
+    Order ``xx, xy, xz, yy, yz, zz`` (the rows of :func:`_normal_equations`).
+    """
+    d = dirs
+    return np.stack(
+        [d[:, 0] * d[:, 0], d[:, 0] * d[:, 1], d[:, 0] * d[:, 2],
+         d[:, 1] * d[:, 1], d[:, 1] * d[:, 2], d[:, 2] * d[:, 2]], axis=1
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _load_block(intensities, start, stop, g, total, peaks, b, lanes):
+    """Copy columns ``start:stop`` of `intensities` (K, N) into `g` (K, n), in one pass.
+
+    Also each pixel's sum into `total` (n,) and each light's block maximum into
+    ``peaks[b]``; returns the number of pixels whose sum is not finite (a NaN or an
+    infinity: the caller raises naming its position).
+    """
+    K = intensities.shape[0]
+    n = stop - start
+    for k in range(K):
+        src = intensities[k, start:stop]
+        gk = g[k]
+        if k == 0:
+            for p in range(n):
+                v = src[p]
+                gk[p] = v
+                total[p] = v
+        else:
+            for p in range(n):
+                v = src[p]
+                gk[p] = v
+                total[p] += v
+        peaks[b, k] = _block_max(gk, lanes)
+    bad = 0
+    for p in range(n):
+        bad += (total[p] - total[p]) != 0
+    return bad
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _ranked_median(g, rank, med):
+    """Stable ranks of `g` (K, n) into `rank` and each pixel's median into `med` (n,)."""
+    K, n = g.shape
+    dtype = g.dtype
+    _ranks(g, rank)
+    med[:n] = 0
+    half = dtype.type(0.5) if K % 2 == 0 else dtype.type(1.0)
+    r_lo = K // 2 - 1 if K % 2 == 0 else K // 2
+    r_hi = K // 2
+    for k in range(K):
+        gk = g[k]
+        rk = rank[k]
+        for p in range(n):
+            med[p] += half * gk[p] if (rk[p] == r_lo) | (rk[p] == r_hi) else dtype.type(0)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _usable(g, med, frac, use, cnt, n):
+    """``use = g > frac · med`` (NaN compares usable) and its count per pixel into `cnt`."""
+    K = g.shape[0]
+    cnt[:n] = 0
+    for k in range(K):
+        gk, uk = g[k], use[k]
+        for p in range(n):
+            usable = not (gk[p] <= frac * med[p])
+            uk[p] = usable
+            cnt[p] += usable
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _dot3(lx, ly, lz, X, out):
     """``out = (lx, ly, lz) · X`` per pixel of `X` (3, n)."""
@@ -619,24 +691,7 @@ def _robust_block(
     # it); a pixel whose sum is not finite holds a NaN or infinity, counted (the caller
     # raises naming its position); the block maximum of each light (the "image dark
     # everywhere" check)
-    for k in range(K):
-        src = intensities[k, start:stop]
-        gk = g[k]
-        if k == 0:
-            for p in range(n):
-                v = src[p]
-                gk[p] = v
-                med[p] = v
-        else:
-            for p in range(n):
-                v = src[p]
-                gk[p] = v
-                med[p] += v
-        peaks[b, k] = _block_max(gk, lanes)
-    bad = 0
-    for p in range(n):
-        bad += (med[p] - med[p]) != 0
-    nan_count[b] = bad
+    nan_count[b] = _load_block(intensities, start, stop, g, med, peaks, b, lanes)
     # 1. shadows: at most dark_fraction of the pixel's median
     if K <= 4:  # (sum − min − max) / (K − 2), as the numpy code
         lo = acc[0]
@@ -653,24 +708,8 @@ def _robust_block(
         for p in range(n):
             med[p] = (med[p] - lo[p] - hi[p]) / denom
     else:
-        _ranks(g, rank)
-        med[:] = 0
-        half = dtype.type(0.5) if K % 2 == 0 else dtype.type(1.0)
-        r_lo = K // 2 - 1 if K % 2 == 0 else K // 2
-        r_hi = K // 2
-        for k in range(K):
-            gk = g[k]
-            rk = rank[k]
-            for p in range(n):
-                med[p] += half * gk[p] if (rk[p] == r_lo) | (rk[p] == r_hi) else zero
-    frac = dtype.type(dark_fraction)
-    cnt[:] = 0
-    for k in range(K):
-        gk, uk = g[k], use[k]
-        for p in range(n):
-            usable = not (gk[p] <= frac * med[p])
-            uk[p] = usable
-            cnt[p] += usable
+        _ranked_median(g, rank, med)
+    _usable(g, med, dtype.type(dark_fraction), use, cnt, n)
     # 2. start: the usable set, minus the trimmed fractions where enough are usable
     if K >= min_to_trim:
         # The rank among the usable values is the rank computed for the median: every

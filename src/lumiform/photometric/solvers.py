@@ -9,7 +9,9 @@ per pixel in the least-squares sense ``G = (LᵀL)⁻¹ Lᵀ I`` (Eq. 23), then
 
 Real captures break the model where a light is shadowed at a point (attached
 shadow ``n · l <= 0`` or cast shadow) or a highlight adds to the diffuse value;
-``"robust"`` and ``"trimmed"`` reject those measurements per pixel and fit the rest.
+``"robust"`` and ``"trimmed"`` reject those measurements per pixel and fit the rest;
+``"specular"`` (:mod:`lumiform.photometric.specular`) ranks each pixel's lights by how
+specular they are and keeps the ones that agree with the least specular.
 
 Solvers are registered by name in :data:`METHODS`; :func:`solve` dispatches.
 """
@@ -32,6 +34,7 @@ from lumiform._checks import (
 )
 from lumiform.errors import InputError
 from lumiform.photometric import _kernels as _ps_kernels
+from lumiform.photometric import specular as _specular
 from lumiform.types import PhotometricResult
 
 __all__ = ["METHODS", "check_light_geometry", "solve"]
@@ -501,10 +504,7 @@ def _robust_kernel(
     dtype = gray.dtype
     gray = np.ascontiguousarray(gray)
     d = dirs.astype(dtype)
-    outer = np.stack(
-        [d[:, 0] * d[:, 0], d[:, 0] * d[:, 1], d[:, 0] * d[:, 2],
-         d[:, 1] * d[:, 1], d[:, 1] * d[:, 2], d[:, 2] * d[:, 2]], axis=1
-    )  # fmt: skip
+    outer = _ps_kernels.outer_products(d)
     power = SHADING_POWER if K >= MIN_LIGHTS_TO_TRIM else 0.0
     block = _ps_kernels.ROBUST_BLOCK
     params = np.array(
@@ -576,6 +576,7 @@ METHODS: dict[str, Callable[..., tuple[np.ndarray, ...]]] = {
     "ls": _least_squares,
     "robust": _robust,
     "trimmed": _trimmed,
+    "specular": _specular.solve_specular,
 }
 
 
@@ -603,7 +604,7 @@ def solve(
     light_intensities : array_like, shape (K,) or (K, 3), optional
         Relative brightness of each light (per channel for colour images); the
         images are divided by it before solving.
-    method : {"ls", "robust", "trimmed"}
+    method : {"ls", "robust", "trimmed", "specular"}
         ``"ls"``: least squares over all K lights (seed Eq. 20–25). It assumes
         every measurement is lit and Lambertian; shadows and highlights bias it.
         ``"robust"``: per-pixel rejection of shadowed and specular measurements
@@ -611,6 +612,11 @@ def solve(
         light is dropped and the other three give the normal) to K = 100.
         ``"trimmed"``: least squares over each pixel's measurements after dropping
         the dark ones and the darkest 30 % and brightest 20 % of the rest.
+        ``"specular"``: for shiny parts and K >= 6 lights: each pixel is fitted to
+        its least specular lights (by ``n·h``) and the others are added in order
+        while they agree with the fit, with the noise level and a diffuse falloff
+        toward grazing light estimated over all pixels
+        (:mod:`lumiform.photometric.specular`).
 
     Returns
     -------
@@ -619,7 +625,7 @@ def solve(
         colour), ``residual`` (H, W) RMS misfit in image units, and ``valid``
         (H, W). Outside ``valid`` every array is NaN. Float arrays have the
         working dtype: float32 for float32 input, float64 otherwise. Gray
-        ``"ls"`` and ``"robust"`` also *compute* in float32 for float32 input
+        ``"ls"``, ``"robust"`` and ``"specular"`` also *compute* in float32 for float32 input
         (about 1e-7 relative rounding, far below camera noise; the speed
         contract of ``benchmarks/speed_photometric.py``; for ``"robust"`` a
         measurement within rounding of the outlier cutoff can then fall on the
@@ -632,9 +638,9 @@ def solve(
     Raises
     ------
     InputError
-        Fewer than 3 images, shapes that disagree, NaN in the images, an image
-        that is dark everywhere in the mask, light directions that are not unit
-        vectors or are coplanar, an empty mask, an unknown method.
+        Fewer than 3 images (6 for ``"specular"``), shapes that disagree, NaN in the
+        images, an image that is dark everywhere in the mask, light directions that
+        are not unit vectors or are coplanar, an empty mask, an unknown method.
 
     Notes
     -----
@@ -713,18 +719,20 @@ def solve(
     stack, is_color = check_image_stack(images, "images", min_images=3, finite=False)
     K, H, W = stack.shape[:3]
     dirs = check_light_geometry(light_dirs, count=K)
+    if method == "specular":
+        _specular.check_light_count(K)
     pixel_mask = check_mask(mask, (H, W))
     intensities = _check_intensities(light_intensities, K, is_color)
     full = bool(pixel_mask.all())
-    # gray "ls" and "robust" find the per-image maxima in their own pass over the stack
-    fused = method in ("ls", "robust") and not is_color
+    # gray "ls", "robust" and "specular" find the per-image maxima in their own pass
+    fused = method in ("ls", "robust", "specular") and not is_color
     if not fused:
         _check_not_dark(stack, pixel_mask, full)
 
     out_dtype = stack.dtype if stack.dtype == np.float32 else np.float64
     # "ls" on gray images works in the input's float dtype (float32 stays float32, the
     # speed contract of issue 3); everything else in float64, as before.
-    work_dtype = out_dtype if (method in ("ls", "robust") and not is_color) else np.float64
+    work_dtype = out_dtype if fused else np.float64
     # full mask: a reshaped view of the stack (no copy); otherwise the masked pixels
     work = stack.reshape((K, H * W, *stack.shape[3:])) if full else stack[:, pixel_mask]
     if intensities is not None:
@@ -737,8 +745,13 @@ def solve(
         if not finite:
             check_finite(stack, "images")  # raises, naming the first bad value
         _check_peaks(peaks, stack)
-    elif fused:  # gray "robust"
-        normals_n, albedo_n, residual_n, valid_n, peaks, finite = _robust_gray(work, dirs)
+    elif fused:  # gray "robust" and "specular"
+        if method == "robust":
+            normals_n, albedo_n, residual_n, valid_n, peaks, finite = _robust_gray(work, dirs)
+        else:
+            normals_n, albedo_n, residual_n, valid_n, peaks, finite = _specular.solve_gray(
+                work, dirs
+            )[:6]
         if not finite:
             check_finite(stack, "images")
         _check_peaks(peaks, stack)
