@@ -17,10 +17,43 @@ Each region is classified:
   (each pixel counted as a uniform square, so a one-pixel line has a width);
 * **dent** — other negative regions; **bump** — positive regions.
 
-Sizes: area = pixels × dx·dy; max depth = largest |deviation|; volume =
-Σ |deviation|·dx·dy over the region; length and width ``sqrt(12 λ)`` (exact
-for a uniform rectangle); bounding box over pixel edges; centroid of the
-pixel centres; all in mm, x right, y up, 0 at the image centre.
+Sizes are measured against a **local fit**, not the thresholded pixels alone
+(the threshold only finds the region): a quadratic (a plane where the ring has
+fewer than 24 pixels) is fitted (twice, the second time without residuals
+beyond 3 robust spreads) to a ring of pixels around the region
+(``LOCAL_GUARD_PX`` to ``LOCAL_GUARD_PX + LOCAL_RING_PX`` pixels from it,
+without other regions), and ``d`` is the deviation from it, signed toward the
+defect; half the change from the plane's fit to the quadratic's over the
+region is the uncertainty of that form. Then
+
+* **depth** = the mean of ``d`` over the region's core (the region eroded by
+  one pixel): the level of the defect's bottom, unbiased for a flat-bottomed
+  defect, where the largest |deviation| is biased up by the noise; for a thin
+  region (the core under a third of it: a scratch two or three pixels wide)
+  the mean of each pixel's deepest neighbour in the region (its bottom line,
+  which the resampling of the alignment blurs into the walls); for a
+  pointed defect the largest ``d`` less ``(sqrt(2 ln n) + 1) σ`` (more than
+  the noise lifts the largest of the region's ``n`` values) where that is deeper;
+* **volume** = Σ ``d``·dx·dy over the region grown by ``LOCAL_GUARD_PX``
+  (the wall pixels interpolated to part depth included);
+* **area** = volume / the core's mean, the area of the flat-bottomed defect of
+  the same level and volume: a pixel the defect covers in part counts in part
+  (sub-pixel area), where the pixel count moves with the threshold and the noise;
+* **max depth** = the largest ``d`` in the region; peak deviation its signed value;
+* the standard uncertainties of depth and area (``depth_sigma_mm``,
+  ``area_sigma_mm2``) from the ring's robust spread ``σ`` (1.4826 × the median
+  absolute residual) and the form's: ``σ² (1/n_core + 1/n_ring) + u_form²``
+  for the depth, and for the area the noise of the volume, of the level and of
+  the fit, propagated through ``volume / level``.
+
+A rule decides with these uncertainties (:func:`lumiform.inspect.judge`, the
+recipe's ``guard_band``, after ISO 14253-1): a defect whose measured size is
+within ``guard_band`` uncertainties below the rule's limit is not shown to be
+smaller than the limit and counts.
+
+Length and width ``sqrt(12 λ)`` (exact for a uniform rectangle); bounding box
+over pixel edges; centroid of the pixel centres; all in mm, x right, y up, 0 at
+the image centre.
 """
 
 from __future__ import annotations
@@ -35,12 +68,20 @@ from lumiform._checks import check_positive, shape_str
 from lumiform.errors import InputError
 from lumiform.types import HeightMap
 
-__all__ = ["DEFECT_KINDS", "Defect", "find_defects"]
+__all__ = ["DEFECT_KINDS", "LOCAL_GUARD_PX", "LOCAL_RING_PX", "Defect", "find_defects"]
 
 #: Defect classes, in the order they are tested.
 DEFECT_KINDS = ("missing", "crack", "dent", "bump")
+#: Pixels around a region that belong to it for its volume (its walls, interpolated
+#: between the part and the defect's bottom) and are left out of the local fit.
+LOCAL_GUARD_PX = 2
+#: Width in pixels of the ring around the guard band that the local plane is fitted to.
+LOCAL_RING_PX = 4
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_SQUARE = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+#: Ring pixels from which the local fit is a quadratic, not a plane.
+_MIN_RING_QUADRATIC = 24
 
 
 @dataclass(frozen=True)
@@ -51,8 +92,12 @@ class Defect:
     ----------
     kind : str
         One of :data:`DEFECT_KINDS`.
-    area_mm2, max_depth_mm, volume_mm3 : float
-        Area, largest |deviation| and Σ |deviation|·pixel area.
+    area_mm2 : float
+        Sub-pixel area: volume / depth (module notes).
+    max_depth_mm : float
+        Largest deviation from the local fit, toward the defect.
+    volume_mm3 : float
+        Σ deviation from the local fit × pixel area over the region and its walls.
     peak_deviation_mm : float
         Signed deviation of largest magnitude (negative for dents).
     centroid_mm : (float, float)
@@ -67,6 +112,11 @@ class Defect:
         Largest |deviation| / spread (golden model only).
     threshold_mm, threshold_sigma : float or None
         The detection thresholds that found it.
+    depth_mm : float or None
+        Depth of the bottom against the local fit (module notes); None for a defect
+        stored before it was measured (rules then use `max_depth_mm`).
+    depth_sigma_mm, area_sigma_mm2 : float or None
+        Standard uncertainties of `depth_mm` and `area_mm2` (None: not known).
     """
 
     kind: str
@@ -82,6 +132,9 @@ class Defect:
     max_score: float | None = None
     threshold_mm: float | None = None
     threshold_sigma: float | None = None
+    depth_mm: float | None = None
+    depth_sigma_mm: float | None = None
+    area_sigma_mm2: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dictionary (tuples as lists)."""
@@ -215,6 +268,7 @@ def find_defects(
         ),
     )
     found: list[Defect] = []
+    local = _Local(z, valid, exceed)
     for sign in (-1.0, 1.0):
         part = exceed & (z < 0) if sign < 0 else exceed & (z > 0)
         rows, cols = np.flatnonzero(part.any(axis=1)), np.flatnonzero(part.any(axis=0))
@@ -235,6 +289,7 @@ def find_defects(
             top, left = top + r0, left + c0
             sl = (slice(top, top + height), slice(left, left + width))
             dz = z[sl][inside]
+            size = local.measure(inside, top, left, sign, pixel_area)
             rr, cc = np.nonzero(inside)
             xs = (cc + left - (W - 1) / 2.0) * dx
             ys = ((H - 1) / 2.0 - (rr + top)) * dy
@@ -249,14 +304,13 @@ def find_defects(
                 missing_fraction,
             )
             length, width_mm = _extent(xs, ys, (dx, dy))
-            peak = float(dz[np.argmax(np.abs(dz))])
             found.append(
                 Defect(
                     kind=kind,
-                    area_mm2=float(dz.size * pixel_area),
-                    max_depth_mm=abs(peak),
-                    volume_mm3=float(np.abs(dz).sum() * pixel_area),
-                    peak_deviation_mm=peak,
+                    area_mm2=size.area_mm2,
+                    max_depth_mm=size.max_depth_mm,
+                    volume_mm3=size.volume_mm3,
+                    peak_deviation_mm=sign * size.max_depth_mm,
                     centroid_mm=(float(xs.mean()), float(ys.mean())),
                     bbox_mm=(
                         float(xs.min() - dx / 2),
@@ -270,9 +324,143 @@ def find_defects(
                     max_score=None if sc is None else float(np.abs(sc[sl][inside]).max()),
                     threshold_mm=None if threshold_mm is None else float(threshold_mm),
                     threshold_sigma=None if threshold_sigma is None else float(threshold_sigma),
+                    depth_mm=size.depth_mm,
+                    depth_sigma_mm=size.depth_sigma_mm,
+                    area_sigma_mm2=size.area_sigma_mm2,
                 )
             )
     return tuple(sorted(found, key=lambda d: -d.volume_mm3))
+
+
+@dataclass(frozen=True)
+class _Size:
+    area_mm2: float
+    area_sigma_mm2: float
+    depth_mm: float
+    depth_sigma_mm: float
+    max_depth_mm: float
+    volume_mm3: float
+
+
+class _Local:
+    """The measurement of a region against a plane fitted around it (module notes)."""
+
+    def __init__(self, z: np.ndarray, valid: np.ndarray, exceed: np.ndarray) -> None:
+        self.z, self.valid, self.exceed = z, valid, exceed
+        self.reach = LOCAL_GUARD_PX + LOCAL_RING_PX
+
+    def measure(
+        self, inside: np.ndarray, top: int, left: int, sign: float, pixel_area: float
+    ) -> _Size:
+        H, W = self.z.shape
+        h, w = inside.shape
+        m = self.reach
+        r0, c0 = max(top - m, 0), max(left - m, 0)
+        r1, c1 = min(top + h + m, H), min(left + w + m, W)
+        region = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        region[top - r0 : top - r0 + h, left - c0 : left - c0 + w] = inside
+        z = self.z[r0:r1, c0:c1]
+        valid = self.valid[r0:r1, c0:c1]
+        others = self.exceed[r0:r1, c0:c1] & ~region.view(bool)
+        # the other regions and their guard bands belong to neither the walls nor the ring
+        others = cv2.dilate(others.view(np.uint8), _SQUARE, iterations=LOCAL_GUARD_PX).view(bool)
+        grown = cv2.dilate(region, _SQUARE, iterations=LOCAL_GUARD_PX).view(bool)
+        outer = cv2.dilate(region, _SQUARE, iterations=m).view(bool)
+        ring = outer & ~grown & valid & ~others
+        walls = grown & valid & ~(others & ~region.view(bool))
+        rows, cols = np.nonzero(ring)
+        base = np.zeros_like(z)
+        sigma, u_form, n_ring = 0.0, 0.0, rows.size
+        if n_ring >= 3:
+            rr, cc = np.indices(z.shape)
+            centre = rows.mean(), cols.mean()
+            plane, sigma, n_ring = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, False)
+            base = plane
+            if n_ring >= _MIN_RING_QUADRATIC:
+                # the surroundings' curvature (form the reference does not hold, smooth
+                # noise) from a quadratic over the ring, which surrounds the region; the
+                # change from the plane is the uncertainty of the form
+                quad, sigma_q, n_q = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, True)
+                inner = region.view(bool) & valid
+                u_form = 0.5 * abs(float((quad - plane)[inner].mean())) if inner.any() else 0.0
+                base, sigma, n_ring = quad, sigma_q, n_q
+        d = sign * (z - base)
+        inside_full = region.view(bool) & valid
+        core = cv2.erode(region, _SQUARE, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        core = core.view(bool) & valid
+        values = d[core]
+        n_region = int(inside_full.sum())
+        if values.size < n_region / 3:
+            # thin (a scratch two or three pixels wide): each pixel's deepest neighbour
+            # within the region, its bottom line, which resampling the map blurs into
+            # the walls' pixels
+            deepest = cv2.dilate(np.where(inside_full, d, -np.inf).astype(np.float64), _SQUARE)
+            values = deepest[inside_full]
+        n_depth = values.size
+        max_depth = float(d[inside_full].max())
+        # a pointed defect (no flat bottom): its largest deviation less what the noise
+        # can lift the largest of the region's n values by (sqrt(2 ln n) + 1 spreads,
+        # the expected maximum of n normal values and one more), where that is deeper
+        # than the core's mean
+        level = float(values.mean())
+        lift = np.sqrt(2.0 * np.log(max(int(inside_full.sum()), 2))) + 1.0
+        depth = max(level, max_depth - lift * sigma)
+        n_walls = int(walls.sum())
+        # the noise of the walls' pixels is summed as it is (clipped, it would bias up)
+        volume = max(float(d[walls].sum() * pixel_area), 0.0)
+        if level > 0:
+            area = volume / level
+            u_volume = sigma * np.sqrt(n_walls) * pixel_area
+            u_depth = sigma / np.sqrt(n_depth)
+            u_base = np.hypot(sigma / np.sqrt(max(n_ring, 1)), u_form)
+            area_sigma = float(
+                np.sqrt(
+                    u_volume**2
+                    + (area * u_depth) ** 2
+                    + ((n_walls * pixel_area - area) * u_base) ** 2
+                )
+                / level
+            )
+        else:  # a region that does not stand out of its surroundings
+            area, area_sigma = float(inside_full.sum() * pixel_area), 0.0
+        depth_sigma = float(np.sqrt(sigma**2 * (1.0 / n_depth + 1.0 / max(n_ring, 1)) + u_form**2))
+        return _Size(area, area_sigma, depth, depth_sigma, max_depth, volume)
+
+
+def _ring_fit(
+    values: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    centre: tuple[float, float],
+    rr: np.ndarray,
+    cc: np.ndarray,
+    quadratic: bool,
+) -> tuple[np.ndarray, float, int]:
+    """A plane (or quadratic) fitted to the ring, then again without its outliers.
+
+    Outliers: residuals beyond 3 robust spreads. Returns the fit's values on the window
+    (`rr`, `cc`), the spread and the pixels kept.
+    """
+
+    def terms(r: np.ndarray, c: np.ndarray) -> list[np.ndarray]:
+        r, c = r - centre[0], c - centre[1]
+        out = [np.ones_like(r, dtype=np.float64), r, c]
+        return [*out, r * r, r * c, c * c] if quadratic else out
+
+    design = np.stack(terms(rows.astype(np.float64), cols.astype(np.float64)), axis=1)
+    keep = np.ones(values.size, bool)
+    sigma = 0.0
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(design[keep], values[keep], rcond=None)
+        res = values - design @ coef
+        sigma = 1.4826 * float(np.median(np.abs(res[keep])))
+        if sigma > 0 and (np.abs(res) <= 3.0 * sigma).sum() >= design.shape[1]:
+            keep = np.abs(res) <= 3.0 * sigma
+    fitted = sum(
+        k * t
+        for k, t in zip(coef, terms(rr.astype(np.float64), cc.astype(np.float64)), strict=True)
+    )
+    return np.asarray(fitted), sigma, int(keep.sum())
 
 
 def _moments(xs: np.ndarray, ys: np.ndarray, pixel_size_mm: tuple[float, float]) -> np.ndarray:

@@ -53,6 +53,7 @@ The format (every key but ``name`` optional)::
     min_volume_mm3 = 0.0
     max_count = 0               # more matching defects than this: FAIL
     region_mm = [-25, -25, 25, 25]
+    guard_band = 2.0            # a defect within 2 uncertainties below the limits counts
 """
 
 from __future__ import annotations
@@ -139,6 +140,7 @@ _RULE_KEYS = {
     "min_volume_mm3",
     "max_count",
     "region_mm",
+    "guard_band",
 }
 
 Region = tuple[float, float, float, float]
@@ -215,9 +217,22 @@ class MeasurementSpec:
     reference_region_mm: Region | None = None
 
 
+#: Standard uncertainties by which a defect's measured area and depth may fall short of a
+#: rule's limits and still count (ISO 14253-1: a defect is only accepted as smaller than
+#: the limit when the measurement shows it; at 2, a defect exactly at the limits counts
+#: with a probability of about 98 %).
+DEFAULT_GUARD_BAND = 2.0
+
+
 @dataclass(frozen=True)
 class DefectRule:
-    """A defect rule: detection thresholds, size limits and the allowed count."""
+    """A defect rule: detection thresholds, size limits and the allowed count.
+
+    ``guard_band``: a defect counts when its area is at least ``min_area_mm2 −
+    guard_band · area_sigma_mm2`` and its depth at least ``min_depth_mm − guard_band ·
+    depth_sigma_mm`` (the defect's standard uncertainties; 0 compares the measured
+    values alone).
+    """
 
     name: str
     kinds: tuple[str, ...] = DEFECT_KINDS
@@ -228,6 +243,7 @@ class DefectRule:
     min_volume_mm3: float = 0.0
     max_count: int = 0
     region_mm: Region | None = None
+    guard_band: float = DEFAULT_GUARD_BAND
 
 
 @dataclass(frozen=True)
@@ -342,6 +358,7 @@ class Recipe:
                     "min_volume_mm3": float(r.min_volume_mm3),
                     "max_count": int(r.max_count),
                     "region_mm": region(r.region_mm),
+                    "guard_band": float(r.guard_band),
                 }
                 for r in self.defect_rules
             ],

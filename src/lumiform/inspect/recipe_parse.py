@@ -29,6 +29,7 @@ from lumiform.inspect.recipe import (
     _RIG_KEYS,
     _RULE_KEYS,
     _TOP_KEYS,
+    DEFAULT_GUARD_BAND,
     MODALITIES,
     TOOLS,
     DefectRule,
@@ -259,7 +260,12 @@ def _rule(ctx: _Context, r: dict[str, Any], index: int) -> DefectRule:
         min_volume_mm3=ctx.number(r, "min_volume_mm3", path, minimum=0.0) or 0.0,
         max_count=int(count),
         region_mm=ctx.region(r, "region_mm", path),
+        guard_band=_number_or(ctx.number(r, "guard_band", path, minimum=0.0), DEFAULT_GUARD_BAND),
     )
+
+
+def _number_or(value: float | None, default: float) -> float:
+    return default if value is None else value
 
 
 def _rig(ctx: _Context, data: dict[str, Any]) -> RigSpec | None:

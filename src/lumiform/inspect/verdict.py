@@ -269,9 +269,13 @@ def _matches(rule: DefectRule, d: Defect) -> bool:
         cx, cy = d.centroid_mm
         if not (x0 <= cx <= x1 and y0 <= cy <= y1):
             return False
+    # the guard band (ISO 14253-1): a defect counts unless its measurement shows it
+    # smaller than the limits by more than `guard_band` standard uncertainties
+    k = rule.guard_band
+    depth = d.max_depth_mm if d.depth_mm is None else d.depth_mm
     return (
-        d.area_mm2 >= rule.min_area_mm2
-        and d.max_depth_mm >= rule.min_depth_mm
+        d.area_mm2 + k * (d.area_sigma_mm2 or 0.0) >= rule.min_area_mm2
+        and depth + k * (d.depth_sigma_mm or 0.0) >= rule.min_depth_mm
         and d.volume_mm3 >= rule.min_volume_mm3
     )
 

@@ -62,8 +62,12 @@ class PlacedPart(Part):
         ux, uy = x - self.tx, y - self.ty
         return c * ux + s * uy, -s * ux + c * uy
 
-    def evaluate(self, x_mm, y_mm):  # noqa: D102
-        return self.base.evaluate(*self.frame(x_mm, y_mm))
+    def evaluate(self, x_mm, y_mm):
+        """Height, normals (rotated into the image frame) and footprint at image points."""
+        z, n, inside = self.base.evaluate(*self.frame(x_mm, y_mm))
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        nx, ny = c * n[..., 0] - s * n[..., 1], s * n[..., 0] + c * n[..., 1]
+        return z, np.stack([nx, ny, n[..., 2]], axis=-1), inside
 
 
 @dataclass(frozen=True)
