@@ -39,6 +39,11 @@ scene for the simulator, and the capture checks::
 geometry), or ``"color_ring"`` with ``[ring]`` (ring geometry and gains).
 A table of another modality is refused.
 
+``[calibration.<kind>]`` tables hold the station's calibrations and
+``[[history]]`` the ones they replaced (:mod:`lumiform.acquire.rig_calibration`,
+written by ``lumiform calibrate … --rig rig.toml``); ``[rig]
+max_calibration_age_days`` says when a calibration is stale.
+
 Every table and key is checked: an unknown backend, table or key, or a value
 of the wrong type, raises :class:`~lumiform.errors.InputError` naming the file,
 the line and the key, with the valid choices. Omitted keys take the defaults
@@ -56,6 +61,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lumiform.acquire.rig_calibration import (
+    HistoryEntry,
+    RigCalibrations,
+    parse_calibrations,
+    parse_history,
+)
 from lumiform.acquire.serial_light import SerialCommands
 from lumiform.errors import InputError
 
@@ -102,6 +113,19 @@ class RigConfig:
     patterns: dict[str, Any] = field(default_factory=dict)
     sl: dict[str, Any] = field(default_factory=dict)
     ring: dict[str, Any] = field(default_factory=dict)
+    calibration: RigCalibrations = field(default_factory=RigCalibrations)
+    history: tuple[HistoryEntry, ...] = ()
+
+    @property
+    def modality(self) -> str:
+        """``[rig] modality``."""
+        return str(self.rig.get("modality", "photometric_stereo"))
+
+    @property
+    def max_calibration_age_days(self) -> float | None:
+        """``[rig] max_calibration_age_days`` (None: calibrations never go stale)."""
+        value = self.rig.get("max_calibration_age_days")
+        return None if value is None else float(value)
 
 
 _T_FLOAT, _T_INT, _T_STR, _T_BOOL, _T_LIST, _T_TABLE, _T_STR_OR_LIST = (
@@ -230,10 +254,22 @@ _CAPTURE_KEYS = {
 }
 
 
-_RIG_KEYS = {"name": _T_STR, "modality": _T_STR}
+_RIG_KEYS = {"name": _T_STR, "modality": _T_STR, "max_calibration_age_days": _T_FLOAT}
 
 
-_TABLES = ("rig", "camera", "light", "scene", "capture", "projector", "patterns", "sl", "ring")
+_TABLES = (
+    "rig",
+    "camera",
+    "light",
+    "scene",
+    "capture",
+    "projector",
+    "patterns",
+    "sl",
+    "ring",
+    "calibration",
+    "history",
+)
 
 
 SIM_RING_GAINS = (0.6, 1.0, 2.0)
@@ -439,6 +475,14 @@ def parse_rig(
             f"{', '.join(repr(m) for m in MODALITIES)}."
         )
     rig["modality"] = modality
+    age = rig.get("max_calibration_age_days")
+    if age is not None and not age > 0:
+        raise InputError(
+            f"{check.where('rig', 'max_calibration_age_days')}: `rig.max_calibration_age_days` "
+            f"must be > 0 days; got {age!r}. Leave it out to never flag a calibration as stale."
+        )
+    calibration = parse_calibrations(doc.get("calibration"), source=source, text=text)
+    history = parse_history(doc.get("history"), source=source, text=text)
     for name, owner in _MODALITY_TABLES.items():
         if name in doc and owner != modality:
             raise InputError(
@@ -548,6 +592,8 @@ def parse_rig(
         extra.get("patterns", {}),
         extra.get("sl", {}),
         extra.get("ring", {}),
+        calibration,
+        history,
     )
 
 

@@ -24,6 +24,7 @@ from lumiform._checks import check_choice
 from lumiform.errors import CalibrationError, InputError
 from lumiform.measure import PartDimensions, Plane
 from lumiform.photometric import nearlight
+from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
@@ -72,24 +73,30 @@ class PsReconstruction:
 def light_directions(scan: Scan) -> tuple[np.ndarray, str]:
     """Light directions for a photometric-stereo scan, and where they came from.
 
-    A chrome-sphere capture in the scan (role ``"chrome_sphere"``) is calibrated
-    (seed §5.3); otherwise calibrated directions stored in ``scan.toml``
-    (``[lights] directions``) are used.
+    In this order: the rig calibration the scan was captured with
+    (``[rig_calibration.lights]``, from ``lumiform calibrate lights --rig``),
+    a chrome-sphere capture in the scan (role ``"chrome_sphere"``, calibrated
+    as in seed §5.3), or directions stored in ``scan.toml`` (``[lights]
+    directions``).
 
     Raises
     ------
     CalibrationError
-        Neither is present.
+        None is present (the message names the command that calibrates them).
     """
+    cal = rig_calibration(scan, "lights")
+    if cal is not None and "directions" in cal:
+        return photometric.check_light_geometry(cal["directions"]), "rig_calibration.lights"
     if "chrome_sphere" in scan.frames:
         return calibrate.lights_from_chrome_sphere(scan.frames["chrome_sphere"]), "chrome_sphere"
     stored = scan.meta.get("lights", {}).get("directions")
     if stored is not None:
         return photometric.check_light_geometry(stored), "scan.toml"
-    raise CalibrationError(
-        "the scan has no light calibration: it holds no chrome-sphere images (role "
-        "'chrome_sphere') and scan.toml has no [lights] directions. Capture a chrome sphere "
-        "under the same lights, or add the calibrated directions to scan.toml."
+    raise missing_calibration(
+        scan,
+        "lights",
+        also=", it holds no chrome-sphere images (role 'chrome_sphere') and scan.toml has no "
+        "[lights] directions",
     )
 
 
@@ -103,9 +110,15 @@ def reconstruct_ps(
     known_height_mm: float | None = None,
     level: bool = True,
     near_light: bool = False,
+    light_dirs: Any = None,
     progress: Progress = _quiet,
 ) -> PsReconstruction:
     """Reconstruct a photometric-stereo scan into a leveled metric height map.
+
+    The pixel size, the light directions and the Z scale come from the rig
+    calibration the scan carries (``[rig_calibration]``, copied by ``lumiform
+    capture --rig``); an explicit `pixel_size_mm`, `light_dirs` or
+    `known_height_mm` overrides it and is recorded in ``meta["overrides"]``.
 
     Parameters
     ----------
@@ -118,10 +131,11 @@ def reconstruct_ps(
     integration : str
         Normal-integration method of :func:`lumiform.integrate.integrate_normals`.
     pixel_size_mm : tuple of float, optional
-        Overrides the scan's ``camera.pixel_size_mm``.
+        Overrides the scan's ``camera.pixel_size_mm`` (and its calibration).
     known_height_mm : float, optional
         Height of the part, if known: heights are then scaled so the part's top
-        is at this height (seed §5.4.2, for a rig whose Z scale is not known).
+        is at this height (seed §5.4.2, for a rig whose Z scale is not known);
+        overrides the calibrated ``z_scale``.
     level : bool
         Subtract the base plane fitted on the image border.
     near_light : bool
@@ -130,6 +144,8 @@ def reconstruct_ps(
         instead of distant lights. Needs chrome-sphere captures at two or more
         positions (roles ``chrome_sphere``, ``chrome_sphere_1``, …) and uses a
         ``flat_target`` capture for the light intensities when there is one.
+    light_dirs : array_like, shape (K, 3), optional
+        Light directions to use instead of the scan's calibration.
     progress : callable, optional
         Called with a short message before each stage.
 
@@ -140,7 +156,8 @@ def reconstruct_ps(
     Raises
     ------
     CalibrationError
-        No light calibration, or no pixel size.
+        No light calibration, or no pixel size (naming the ``lumiform calibrate``
+        command that makes it).
     InputError
         Bad images (see :func:`lumiform.photometric.solve`).
     """
@@ -149,18 +166,30 @@ def reconstruct_ps(
             f"`scan` is a {scan.modality!r} scan; this reconstruction needs a "
             "'photometric_stereo' scan."
         )
-    size = pixel_size_mm or scan.pixel_size_mm
+    overrides: dict[str, Any] = {}
+    if pixel_size_mm is not None:
+        size = (float(pixel_size_mm[0]), float(pixel_size_mm[1]))
+        overrides["pixel_size_mm"] = list(size)
+    else:
+        size = scan.pixel_size_mm
     if size is None:
-        raise CalibrationError(
-            "the scan has no camera pixel size (scan.toml [camera] pixel_size_mm): calibrate "
-            "the camera with a chessboard on the base plane, or pass the pixel size in mm."
+        raise missing_calibration(
+            scan, "reference_plane", also=" and scan.toml [camera] has no pixel_size_mm"
         )
     check_choice(method, photometric.METHODS, "method")
     check_choice(integration, integrate.METHODS, "integration")
+    ref = rig_calibration(scan, "reference_plane")
+    z_scale = 1.0 if ref is None else float(ref.get("z_scale", 1.0))
+    if known_height_mm is not None:
+        overrides["known_height_mm"] = float(known_height_mm)
     if near_light:
         return _reconstruct_near(scan, size, integration, level, known_height_mm, progress)
-    progress("calibrating lights from the chrome sphere")
-    dirs, source = light_directions(scan)
+    if light_dirs is not None:
+        dirs, source = photometric.check_light_geometry(light_dirs), "option"
+        overrides["light_dirs"] = dirs.tolist()
+    else:
+        progress("reading the light calibration")
+        dirs, source = light_directions(scan)
     progress(f"solving photometric stereo ({method})")
     result = photometric.solve(scan.images, dirs, method=method)
     progress(f"integrating normals ({integration})")
@@ -173,8 +202,20 @@ def reconstruct_ps(
         "integration": integration,
         "lights_from": source,
         "light_dirs": dirs.tolist(),
+        "calibration": {
+            "pixel_size_from": "option"
+            if "pixel_size_mm" in overrides
+            else str(scan.meta.get("camera", {}).get("pixel_size_from", "scan.toml")),
+            "lights_from": source,
+            "z_scale": z_scale,
+            "hashes": calibration_hashes(scan),
+        },
     }
+    if overrides:
+        meta["overrides"] = overrides
     heightmap, plane = _finish(HeightMap(z, size, meta), level, known_height_mm, progress)
+    if known_height_mm is None and z_scale != 1.0:
+        heightmap = heightmap.with_z(heightmap.z_mm * z_scale, z_scale=z_scale)
     return PsReconstruction(heightmap, result, dirs, source, plane)
 
 

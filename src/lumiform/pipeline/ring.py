@@ -23,10 +23,12 @@ import numpy as np
 from lumiform import io as lio
 from lumiform._checks import check_choice
 from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
+from lumiform.colorring.calibration import RingCalibration
 from lumiform.colorring.model import ColorRingRig
 from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
     BAYER_CROSSTALK,
@@ -41,6 +43,8 @@ from lumiform.types import HeightMap, Scan
 __all__ = [
     "MODES",
     "SIM_RIG",
+    "calibrate_from_targets",
+    "ring_calibration_from_meta",
     "reconstruct_ring_scan",
     "simulate_ring_scan",
     "write_ring_reconstruction",
@@ -163,6 +167,41 @@ def _frame(scan: Scan, role: str, what: str) -> np.ndarray:
     return stack[0].astype(np.float64) / full
 
 
+def ring_calibration_from_meta(table: Any, /) -> RingCalibration:
+    """A :class:`RingCalibration` from a ``[rig_calibration.ring]`` (or rig file) table.
+
+    Raises
+    ------
+    CalibrationError
+        A key is missing (calibrate the ring again).
+    """
+    try:
+        rig = ColorRingRig(
+            ring_radius_mm=tuple(float(v) for v in table["ring_radius_mm"]),
+            ring_height_mm=tuple(float(v) for v in table["ring_height_mm"]),
+            camera_height_mm=float(table["camera_height_mm"]),
+            beam_exponent=float(table.get("beam_exponent", 1.0)),
+            lobe_exponent=float(table.get("lobe_exponent", 1.0)),
+            gains=tuple(float(v) for v in table["gains"]),
+            crosstalk=tuple(tuple(float(v) for v in row) for row in table["crosstalk"]),
+        )
+        radius, height = rig.ring_radius_mm, rig.ring_height_mm
+        incident = tuple(float(np.degrees(np.arctan2(h, r))) for r, h in zip(radius, height))
+        return RingCalibration(
+            rig=rig,
+            pixel_size_mm=(float(table["pixel_size_mm"][0]), float(table["pixel_size_mm"][1])),
+            shape=(int(table["shape_px"][0]), int(table["shape_px"][1])),
+            incident_deg=(incident[0], incident[1], incident[2]),
+            residual_rms=float(table["residual_rms"]),
+            n_pixels=int(table.get("n_pixels", 0)),
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        raise CalibrationError(
+            f"the ring calibration lacks or misstates {err}: run `lumiform calibrate ring "
+            "RING_SCAN --rig rig.toml` again."
+        ) from None
+
+
 def reconstruct_ring_scan(
     scan: Scan,
     /,
@@ -209,21 +248,13 @@ def reconstruct_ring_scan(
         )
     px = scan.pixel_size_mm
     if px is None:
-        raise CalibrationError(
-            "the scan has no camera pixel size (scan.toml [camera] pixel_size_mm): calibrate "
-            "the camera on the base plane first."
+        raise missing_calibration(
+            scan, "reference_plane", also=" and scan.toml [camera] has no pixel_size_mm"
         )
     image = _frame(scan, "part", "the part")
-    targets = dict(scan.meta.get("targets", {}))
-    try:
-        sphere = SphereCap(float(targets["sphere_radius_mm"]), float(targets["sphere_height_mm"]))
-    except KeyError:
-        raise CalibrationError(
-            "scan.toml has no [targets] sphere_radius_mm / sphere_height_mm: the size of the "
-            "calibration sphere must be known."
-        ) from None
     info: dict[str, Any] = {"modality": scan.modality}
     if scan.modality == "color_sectors":
+        sphere = _target_sphere(scan)
         ball = _frame(scan, "sphere", "a sphere of known size")
         scal = calibrate_sectors(ball, sphere=sphere, pixel_size_mm=px)
         z = reconstruct_sectors(image, calibration=scal, pixel_size_mm=px)
@@ -231,31 +262,18 @@ def reconstruct_ring_scan(
             {"method": "sectors", "matrix": scal.matrix.tolist(), "residual": scal.residual_rms}
         )
     else:
-        plate = _frame(scan, "flat_target", "a flat plate of known height")
-        ball = _frame(scan, "sphere", "a sphere of known size")
-        lights = dict(scan.meta.get("lights", {}))
-        try:
-            nominal = ColorRingRig(
-                ring_radius_mm=tuple(lights["ring_radius_mm"]),
-                ring_height_mm=tuple(lights["ring_height_mm"]),
-                camera_height_mm=float(lights["camera_height_mm"]),
-                beam_exponent=float(lights.get("beam_exponent", 1.0)),
-                lobe_exponent=float(lights.get("lobe_exponent", 1.0)),
+        stored = rig_calibration(scan, "ring")
+        if stored is not None:
+            cal = ring_calibration_from_meta(stored)
+            info["calibration_from"] = "rig_calibration.ring"
+        elif "flat_target" not in scan.frames and "sphere" not in scan.frames:
+            raise missing_calibration(
+                scan, "ring", also=" and the scan holds no flat_target and sphere images"
             )
-        except KeyError as err:
-            raise CalibrationError(
-                f"scan.toml [lights] lacks {err.args[0]!r}: the nominal ring design "
-                "(ring_radius_mm, ring_height_mm, camera_height_mm) is needed to start the "
-                "calibration."
-            ) from None
-        cal = calibrate_ring(
-            plate,
-            ball,
-            nominal=nominal,
-            pixel_size_mm=px,
-            plate_height_mm=float(targets.get("plate_height_mm", 0.0)),
-            sphere=sphere,
-        )
+        else:
+            cal = calibrate_from_targets(scan, px)
+            info["calibration_from"] = "scan targets"
+        info["calibration_hashes"] = calibration_hashes(scan)
         rec = reconstruct_ring(
             image,
             calibration=cal,
@@ -291,6 +309,52 @@ def reconstruct_ring_scan(
         info["true_height_mm"] = float(true_h)
         info["error_pct"] = 100.0 * (measured - float(true_h)) / abs(float(true_h))
     return HeightMap(z, px, {k: v for k, v in info.items() if isinstance(v, str)}), info
+
+
+def _target_sphere(scan: Scan) -> SphereCap:
+    targets = dict(scan.meta.get("targets", {}))
+    try:
+        return SphereCap(float(targets["sphere_radius_mm"]), float(targets["sphere_height_mm"]))
+    except KeyError:
+        raise CalibrationError(
+            "scan.toml has no [targets] sphere_radius_mm / sphere_height_mm: the size of the "
+            "calibration sphere must be known."
+        ) from None
+
+
+def calibrate_from_targets(scan: Scan, px: tuple[float, float], /) -> RingCalibration:
+    """Calibrate the ring from a scan's own flat target and sphere (seed 000's calibration).
+
+    What ``lumiform calibrate ring RING_SCAN --rig rig.toml`` stores and what a
+    ring scan without a rig calibration is reconstructed with.
+    """
+    targets = dict(scan.meta.get("targets", {}))
+    sphere = _target_sphere(scan)
+    plate = _frame(scan, "flat_target", "a flat plate of known height")
+    ball = _frame(scan, "sphere", "a sphere of known size")
+    lights = dict(scan.meta.get("lights", {}))
+    try:
+        nominal = ColorRingRig(
+            ring_radius_mm=tuple(lights["ring_radius_mm"]),
+            ring_height_mm=tuple(lights["ring_height_mm"]),
+            camera_height_mm=float(lights["camera_height_mm"]),
+            beam_exponent=float(lights.get("beam_exponent", 1.0)),
+            lobe_exponent=float(lights.get("lobe_exponent", 1.0)),
+        )
+    except KeyError as err:
+        raise CalibrationError(
+            f"scan.toml [lights] lacks {err.args[0]!r}: the nominal ring design "
+            "(ring_radius_mm, ring_height_mm, camera_height_mm) is needed to start the "
+            "calibration."
+        ) from None
+    return calibrate_ring(
+        plate,
+        ball,
+        nominal=nominal,
+        pixel_size_mm=px,
+        plate_height_mm=float(targets.get("plate_height_mm", 0.0)),
+        sphere=sphere,
+    )
 
 
 def write_ring_reconstruction(

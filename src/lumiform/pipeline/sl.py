@@ -26,6 +26,7 @@ import numpy as np
 from lumiform import io as lio
 from lumiform import structured
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.structured import DecodeResult, PatternSet, ReferencePlaneModel
 from lumiform.types import HeightMap, Scan
 
@@ -149,6 +150,26 @@ def _model_from_meta(meta: Mapping[str, Any]) -> ReferencePlaneModel:
     )
 
 
+def _captured_pattern_meta(table: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[patterns]`` table of a captured scan in the form of :func:`pattern_meta`."""
+    out: dict[str, Any] = {k: table[k] for k in ("scheme", "axis", "roles") if k in table}
+    res = table.get("resolution_px")
+    if isinstance(res, list) and len(res) == 2:
+        out["width"], out["height"] = int(res[0]), int(res[1])
+    bits = table.get("bits")
+    if out.get("scheme") == "seed" and isinstance(bits, list) and bits:
+        out["bits"] = int(bits[0])
+    elif bits is not None:
+        out["bits"] = bits
+    for key in ("stripe_px", "steps"):
+        if key in table:
+            out[key] = table[key]
+    if "period_px" in table:
+        out["periods_px"] = table["period_px"]
+    out["white_black"] = "white" in table.get("roles", [])
+    return out
+
+
 def simulate_sl_scan(
     scene: str = "sphere",
     *,
@@ -242,13 +263,23 @@ def reconstruct_sl(scan: Scan, /) -> SlReconstruction:
             "or a structured-light capture)."
         )
     meta = scan.meta.get("structured")
+    if not isinstance(meta, Mapping) and isinstance(scan.meta.get("patterns"), Mapping):
+        meta = _captured_pattern_meta(scan.meta["patterns"])
     if not isinstance(meta, Mapping):
         raise InputError(
             "scan.toml has no [structured] table describing the projected patterns; add the "
             "pattern metadata (the patterns.toml written by `lumiform sl patterns`)."
         )
     ps = patterns_from_meta(meta)
-    model = _model_from_meta(meta.get("model", {}))
+    stored = rig_calibration(scan, "sl_reference")
+    if stored is not None:
+        model = _model_from_meta(stored)
+        model_from = "rig_calibration.sl_reference"
+    elif isinstance(meta.get("model"), Mapping):
+        model = _model_from_meta(meta["model"])
+        model_from = "scan.toml [structured.model]"
+    else:
+        raise missing_calibration(scan, "sl_reference", also=" and scan.toml has none")
     images = scan.images
     if images.ndim != 3:
         raise InputError(
@@ -275,6 +306,7 @@ def reconstruct_sl(scan: Scan, /) -> SlReconstruction:
             "scheme": ps.scheme,
             "model": _model_meta(model),
             "valid_fraction": float(res.valid.mean()),
+            "calibration": {"model_from": model_from, "hashes": calibration_hashes(scan)},
         },
     )
     return SlReconstruction(
