@@ -18,7 +18,13 @@ packages (pyserial, …) are optional extras, imported only inside their backend
 
 from __future__ import annotations
 
-from lumiform.acquire.capture import capture, capture_from_rig_file, capture_scan
+from lumiform.acquire.capture import (
+    calibration_meta,
+    capture,
+    capture_from_rig_file,
+    capture_scan,
+    with_rig_calibration,
+)
 from lumiform.acquire.devices import Device, Devices, format_devices, list_devices
 from lumiform.acquire.live import ExposureFeedback, exposure_feedback, run_live
 from lumiform.acquire.projector_window import WindowProjector
@@ -95,11 +101,13 @@ __all__ = [
     "TargetStage",
     "TriggerLine",
     "WindowProjector",
+    "calibration_meta",
     "capture",
     "capture_from_rig_file",
     "capture_ps",
     "capture_ring",
     "capture_scan",
+    "with_rig_calibration",
     "capture_sl",
     "exposure_feedback",
     "format_devices",
