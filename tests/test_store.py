@@ -334,7 +334,7 @@ def test_exception_during_insert_leaves_no_row(store_url, results, monkeypatch):
     with pytest.raises(InputError, match="only InspectionResult"):
         store.add_many([good, "not a result"])
     with pytest.raises(InputError, match="unknown field"):
-        store.add_many([(good, {"operator": "me"})])
+        store.add_many([(good, {"shift_lead": "me"})])
     assert store.count() == 2
     store.add(good, part_id="after")  # the store keeps working
     store.close()

@@ -12,6 +12,20 @@ One table, ``inspections``, the same in SQLite and PostgreSQL::
     scan_path    TEXT                  -- optional: raw scan, report (NULL if not given)
     report_path  TEXT
 
+and, from schema 2 on (the station's traceability, :data:`STATION_COLUMNS`;
+a store of schema 1 is migrated when it is first opened for writing, in one
+transaction, its rows keeping NULL there)::
+
+    serial            TEXT   -- the part's serial number
+    rig_name          TEXT   -- [rig] name of the station
+    rig_calibration   TEXT   -- JSON {kind: "sha256:…"} of the calibrations used
+    software_version  TEXT   -- "lumiform 0.1.0"
+    host              TEXT
+    operator          TEXT
+    timings           TEXT   -- JSON {"capture_s": …, "reconstruct_s": …, …}
+    run_id            TEXT   -- the `lumiform run` that made the row
+    run_kind          TEXT   -- "production" or "repeatability"
+
 with indexes on ``recipe_hash``, ``verdict`` and ``time``. Every write is one
 transaction: an exception, a crash or a lost connection in the middle of
 :meth:`Store.add_many` leaves none of its rows, and the rows committed before
@@ -41,7 +55,7 @@ APPLICATION_ID = 0x4C465253
 
 
 #: Version of the schema written by this module (``PRAGMA user_version`` in SQLite).
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 _SCHEMA = f"""
@@ -61,21 +75,66 @@ CREATE INDEX IF NOT EXISTS inspections_recipe_hash ON inspections (recipe_hash);
 CREATE INDEX IF NOT EXISTS inspections_verdict ON inspections (verdict);
 CREATE INDEX IF NOT EXISTS inspections_time ON inspections (time);
 PRAGMA application_id = {APPLICATION_ID};
-PRAGMA user_version = {SCHEMA_VERSION};
+PRAGMA user_version = 1;
 COMMIT;
 """
 
 
-_COLUMNS = "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
+#: The station's record fields added by schema 2, with their SQL types (see the module notes).
+STATION_COLUMNS = (
+    "serial",
+    "rig_name",
+    "rig_calibration",
+    "software_version",
+    "host",
+    "operator",
+    "timings",
+    "run_id",
+    "run_kind",
+)
+
+#: Station fields stored as JSON text.
+_JSON_FIELDS = ("rig_calibration", "timings")
+
+_BASE_COLUMNS = (
+    "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
+)
+
+_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(STATION_COLUMNS)
+
+#: The columns of a schema-1 store opened read-only (not migrated): station fields NULL.
+_LEGACY_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(f"NULL AS {c}" for c in STATION_COLUMNS)
 
 
 _INSERT = (
     "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, "
-    "verdict, result, scan_path, report_path) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"
+    "verdict, result, scan_path, report_path, "
+    + ", ".join(STATION_COLUMNS)
+    + ") VALUES ("
+    + ", ".join("?" * (8 + len(STATION_COLUMNS)))
+    + ")"
 )
 
 
-_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path"})
+def migration_statements(from_version: int, /) -> list[str]:
+    """SQL that brings the ``inspections`` table from `from_version` to :data:`SCHEMA_VERSION`.
+
+    Examples
+    --------
+    >>> migration_statements(1)[0]
+    'ALTER TABLE inspections ADD COLUMN serial TEXT'
+    >>> migration_statements(2)
+    []
+    """
+    out: list[str] = []
+    if from_version < 2:
+        out += [f"ALTER TABLE inspections ADD COLUMN {c} TEXT" for c in STATION_COLUMNS]
+        out.append("CREATE INDEX IF NOT EXISTS inspections_run_id ON inspections (run_id)")
+        out.append("CREATE INDEX IF NOT EXISTS inspections_serial ON inspections (serial)")
+    return out
+
+
+_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path", *STATION_COLUMNS})
 
 
 @dataclass(frozen=True)
@@ -91,6 +150,10 @@ class StoredInspection:
     result_json : str
         The stored JSON; :attr:`result` parses it.
     scan_path, report_path : str or None
+    serial, rig_name, software_version, host, operator, run_id, run_kind : str or None
+        The station's record (schema 2; None in rows stored before).
+    rig_calibration, timings : str or None
+        JSON text; :attr:`calibration_hashes` and :attr:`timing` parse them.
     """
 
     id: int
@@ -102,6 +165,25 @@ class StoredInspection:
     result_json: str
     scan_path: str | None = None
     report_path: str | None = None
+    serial: str | None = None
+    rig_name: str | None = None
+    rig_calibration: str | None = None
+    software_version: str | None = None
+    host: str | None = None
+    operator: str | None = None
+    timings: str | None = None
+    run_id: str | None = None
+    run_kind: str | None = None
+
+    @property
+    def calibration_hashes(self) -> dict[str, str]:
+        """``{kind: sha256}`` of the rig calibrations the part was measured with."""
+        return _json_object(self.rig_calibration)
+
+    @property
+    def timing(self) -> dict[str, float]:
+        """Seconds per stage of the part's cycle (capture, reconstruct, inspect, …)."""
+        return _json_object(self.timings)
 
     @property
     def result(self) -> InspectionResult:
@@ -137,6 +219,9 @@ class StoredInspection:
             "verdict": self.verdict,
             "scan_path": self.scan_path,
             "report_path": self.report_path,
+            **{c: getattr(self, c) for c in STATION_COLUMNS if c not in _JSON_FIELDS},
+            "rig_calibration": self.calibration_hashes,
+            "timings": self.timing,
             "result": self.payload,
         }
 
@@ -165,6 +250,7 @@ class Store(Protocol):
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        station: Mapping[str, Any] | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id."""
         ...
@@ -276,6 +362,7 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
         result.verdict,
         result_json(result),
         *(None if v is None else os.fspath(v) for v in paths),
+        *_station_values(fields),
     )
 
 
@@ -290,6 +377,11 @@ class _SQLStore:
     location: str
     readonly: bool
     _placeholder = "?"
+    _legacy = False  # a schema-1 store open read-only: station fields read as NULL
+
+    @property
+    def _columns(self) -> str:
+        return _LEGACY_COLUMNS if self._legacy else _COLUMNS
 
     # ------------------------------------------------------------------ backend hooks
 
@@ -334,8 +426,14 @@ class _SQLStore:
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        station: Mapping[str, Any] | None = None,
     ) -> int:
-        """Record one result in its own transaction; returns the new row id."""
+        """Record one result in its own transaction; returns the new row id.
+
+        `station` holds the station's record fields (:data:`STATION_COLUMNS`:
+        serial, rig_name, rig_calibration, software_version, host, operator,
+        timings, run_id, run_kind).
+        """
         (row_id,) = self.add_many(
             [
                 (
@@ -345,6 +443,7 @@ class _SQLStore:
                         "time": time,
                         "scan_path": scan_path,
                         "report_path": report_path,
+                        **dict(station or {}),
                     },
                 )
             ]
@@ -430,7 +529,7 @@ class _SQLStore:
         `since` is inclusive and `until` exclusive; naive datetimes are UTC.
         """
         sql, args = self._select(
-            _COLUMNS,
+            self._columns,
             recipe_hash=recipe_hash,
             verdict=verdict,
             part_id=part_id,
@@ -470,7 +569,7 @@ class _SQLStore:
             key = int(row_id)
         except (TypeError, ValueError):
             raise InputError(f"an inspection id is a whole number; got {row_id!r}.") from None
-        rows = self._fetch(f"SELECT {_COLUMNS} FROM inspections WHERE id = ?", [key])
+        rows = self._fetch(f"SELECT {self._columns} FROM inspections WHERE id = ?", [key])
         if not rows:
             raise InputError(
                 f"{self.location}: no inspection with id {row_id} "
@@ -537,3 +636,34 @@ class _SQLStore:
                 for row, new in out
             )
         return out
+
+
+# ---------------------------------------------------------------------- station fields (schema 2)
+
+
+def _json_object(text: str | None) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _station_values(fields: Mapping[str, Any]) -> list[Any]:
+    """The :data:`STATION_COLUMNS` of one row, checked (JSON fields as compact text)."""
+    out: list[Any] = []
+    for column in STATION_COLUMNS:
+        value = fields.get(column)
+        if value is None:
+            out.append(None)
+        elif column in _JSON_FIELDS:
+            if not isinstance(value, Mapping):
+                raise InputError(f"`{column}` must be a mapping; got {value!r}.")
+            out.append(json.dumps(dict(value), sort_keys=True, allow_nan=False))
+        elif isinstance(value, str):
+            out.append(value)
+        else:
+            raise InputError(f"`{column}` must be text; got {value!r}.")
+    return out
