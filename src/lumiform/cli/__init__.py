@@ -23,6 +23,7 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     results,
     simulate,
     sl,
+    station,
 )
 from lumiform.cli._app import app, err_console
 from lumiform.errors import LumiformError
@@ -32,6 +33,8 @@ app.add_typer(results.results_app, name="results")
 app.add_typer(sl.sl_app, name="sl")
 app.add_typer(calibrate.calibrate_app, name="calibrate")
 app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
+app.add_typer(station.rig_app, name="rig")
+app.add_typer(station.recipe_app, name="recipe")
 
 __all__ = ["app", "main", "run"]
 
@@ -51,6 +54,13 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("aborted")
         return 130
+    except KeyboardInterrupt:
+        err_console.print(
+            "[bold red]error:[/] interrupted (a second Ctrl-C): the part in progress was not "
+            "recorded; every part shown before is. Run again for the rest.",
+            highlight=False,
+        )
+        return 2
     except typer.TyperException as err:  # usage errors: wrong option, missing argument
         show = getattr(err, "show", None)
         if callable(show):

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape as rich_escape
 from rich.table import Table
 
 from lumiform.cli._app import (
@@ -77,6 +78,8 @@ def inspect_part(
     else:
         colour = "green" if result.verdict == "PASS" else "red"
         out_console.print(f"[bold {colour}]{result.verdict}[/] — recipe {rec.content_hash[:19]}")
+        for reason in result.reasons:
+            out_console.print(f"  {rich_escape(reason)}", highlight=False, soft_wrap=True)
     raise typer.Exit(result.exit_code)
 
 

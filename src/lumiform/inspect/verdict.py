@@ -186,11 +186,19 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _measure_one(spec: MeasurementSpec, hm: HeightMap, comparison: Comparison | None) -> float:
+def _measure_one(
+    spec: MeasurementSpec,
+    hm: HeightMap,
+    comparison: Comparison | None,
+    cache: dict[str, Any] | None = None,
+) -> float:
     tool = spec.tool
     if tool in ("width", "length", "height"):
-        dims = part_dimensions(hm)
-        return float(getattr(dims, f"{tool}_mm"))
+        # one part_dimensions per map for all three tools (it costs about 1.5 s at 1296 × 966)
+        cache = {} if cache is None else cache
+        if "dims" not in cache:
+            cache["dims"] = part_dimensions(hm)
+        return float(getattr(cache["dims"], f"{tool}_mm"))
     region_hm = hm
     if spec.region_mm is not None and spec.tool != "step_height":
         x0, y0, x1, y1 = spec.region_mm
@@ -236,9 +244,10 @@ def take_measurements(
     None, judged FAIL with the tool's message as the reason.
     """
     values: dict[str, float | None] = {}
+    cache: dict[str, Any] = {}
     for spec in recipe.measurements:
         try:
-            values[spec.name] = _finite(_measure_one(spec, heightmap, comparison))
+            values[spec.name] = _finite(_measure_one(spec, heightmap, comparison, cache))
         except InputError:
             values[spec.name] = None
     return values

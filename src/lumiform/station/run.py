@@ -30,6 +30,7 @@ Web API::
 from __future__ import annotations
 
 import concurrent.futures as cf
+import copyreg
 import datetime as _dt
 import multiprocessing
 import os
@@ -37,6 +38,7 @@ import secrets
 import socket
 import threading
 import time
+import types
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -158,6 +160,14 @@ def _write_report_job(
 
     write_report(path, result, heightmap=heightmap, recipe=recipe, rig=rig, title=title)
     return path
+
+
+def _make_proxy(values: dict[str, Any]) -> types.MappingProxyType:
+    return types.MappingProxyType(values)
+
+
+def _pickle_proxy(proxy: types.MappingProxyType) -> tuple[Any, tuple[dict[str, Any]]]:
+    return _make_proxy, (dict(proxy),)
 
 
 def _new_run_id() -> str:
@@ -420,6 +430,9 @@ class Station:
                 self._report_errors.append(f"{pid}: {err}")
             return
         if self._reports is None:
+            # HeightMap.meta is a read-only mapping proxy: send it to the report process
+            # as the dict it wraps (the child rebuilds the proxy)
+            copyreg.pickle(types.MappingProxyType, _pickle_proxy)
             context = multiprocessing.get_context("spawn")
             self._reports = cf.ProcessPoolExecutor(max_workers=1, mp_context=context)
         self._drain(2)  # back-pressure: at most two reports waiting

@@ -16,7 +16,7 @@ The starter recipe proposes, from the good parts:
   box, 1 mm larger), each with the mean as nominal and ± ``sigma``·σ as the
   tolerance, floored by the rig's repeatability (σ of a ``lumiform run
   --repeat`` study, when given) and by a resolution floor (two pixels for
-  lengths, 0.02 mm for the height, 0.5 % for the volume, 2 µm for Sq);
+  lengths, 0.05 mm for the height, 0.5 % for the volume, 2 µm for Sq);
 * one defect rule over the region ``part``: any deviation beyond ``sigma``
   spreads of the model and beyond ``sigma`` × the model's median spread
   there (at least 0.03 mm), at least 1 mm² and as deep as the threshold.
@@ -47,7 +47,7 @@ from lumiform.station.recipes import archive_recipe, golden_model_name
 from lumiform.store.files import read_recipe, write_golden_model
 from lumiform.types import HeightMap
 
-__all__ = ["Proposal", "TeachResult", "teach", "teach_heightmaps"]
+__all__ = ["Proposal", "TeachResult", "read_taught_recipe", "teach", "teach_from_rig", "teach_heightmaps"]
 
 Progress = Callable[[str], None]
 
@@ -158,7 +158,7 @@ def _footprint(mean: HeightMap) -> tuple[float, float, float, float]:
     return (max(x0, -half_w), max(y0, -half_h), min(x1, half_w), min(y1, half_h))
 
 
-_FLOORS = {"width": "px2", "length": "px2", "height": 0.02, "volume_above": "0.5%", "Sq": 0.002}
+_FLOORS = {"width": "px2", "length": "px2", "height": 0.05, "volume_above": "0.5%", "Sq": 0.002}
 
 
 def _floor(tool: str, mean: float, pixel_mm: float) -> float:
@@ -411,3 +411,64 @@ def read_taught_recipe(path: str | os.PathLike[str], /) -> tuple[Any, GoldenMode
     if not isinstance(model, GoldenModel):
         raise InputError(f"{path}: the recipe's reference is not a golden model.")
     return recipe, model
+
+
+def teach_from_rig(
+    rig_file: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    /,
+    *,
+    count: int = 5,
+    name: str | None = None,
+    sigma: float = 6.0,
+    repeatability: Mapping[str, float] | None = None,
+    seed: int = 99,
+    present: Callable[[int], None] | None = None,
+    progress: Progress = _quiet,
+) -> TeachResult:
+    """Teach from `count` good parts captured with the rig itself.
+
+    On the simulated rig these are good parts of the simulated production
+    line (placed with its natural variation); on a real rig ``present(k)`` is
+    called before part `k` is captured (the command line asks the operator to
+    put the next good part in place).
+
+    Raises
+    ------
+    InputError
+        `count` < 3, a rig without the calibrations its modality needs (the
+        message names the command), or no `present` on a real rig.
+    """
+    from lumiform.acquire import capture, load_rig, open_rig, with_rig_calibration
+    from lumiform.station.rigfile import check_calibrations, rig_status
+    from lumiform.station.simulated import production_plan, production_scene
+
+    if count < 3:
+        raise InputError(f"teaching needs at least 3 good parts; got --count {count}.")
+    config = load_rig(rig_file)
+    check_calibrations(rig_status(config))
+    rig = open_rig(config)
+    simulated = config.camera.get("backend") == "simulated"
+    if not simulated and present is None:
+        raise InputError("a real rig needs the operator to present each good part (`present`).")
+    line = production_scene(rig) if simulated else None
+    good = [p for p in production_plan(3 * count, seed=seed) if p.good][:count]
+    maps = []
+    for k in range(count):
+        if line is not None:
+            line.load(good[k])
+        elif present is not None:
+            present(k + 1)
+        progress(f"capturing and reconstructing good part {k + 1} of {count}")
+        scan = with_rig_calibration(capture(rig).scan, config)
+        maps.append(reconstruct_heightmap(scan))
+    return teach_heightmaps(
+        maps,
+        out,
+        name=name,
+        sigma=sigma,
+        repeatability=repeatability,
+        rig_name=str(config.rig.get("name", "")) or None,
+        modality=config.modality,
+        progress=progress,
+    )
