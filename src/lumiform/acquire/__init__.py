@@ -107,7 +107,6 @@ __all__ = [
     "capture_ps",
     "capture_ring",
     "capture_scan",
-    "with_rig_calibration",
     "capture_sl",
     "exposure_feedback",
     "format_devices",
@@ -118,4 +117,5 @@ __all__ = [
     "pattern_set_meta",
     "run_live",
     "simulated_rig",
+    "with_rig_calibration",
 ]

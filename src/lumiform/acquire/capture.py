@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-
 from typing import Any
 
 from lumiform.acquire.rig import CaptureSettings, Rig, open_rig

@@ -289,7 +289,9 @@ def parse_history(
     if entries is None:
         return ()
     if not isinstance(entries, list):
-        return (validate_file(HistoryEntry, entries, source=source, text=text, prefix=("history",)),)
+        return (
+            validate_file(HistoryEntry, entries, source=source, text=text, prefix=("history",)),
+        )
     return tuple(
         validate_file(HistoryEntry, e, source=source, text=text, prefix=("history", i))
         for i, e in enumerate(entries)

@@ -143,9 +143,18 @@ def results_summary(
         summary = summarize(results, recipe=rec)
         label = (rec.name, rec.content_hash) if rec is not None else (name, h)
         report.append((label, summary))
+    studies = _repeatability(rows)
     if as_json:
         payload = [
-            {"recipe_name": n, "recipe_hash": h, **dataclasses.asdict(s)} for (n, h), s in report
+            {
+                "recipe_name": n,
+                "recipe_hash": h,
+                **dataclasses.asdict(s),
+                "repeatability": [
+                    st.to_dict() for st in studies if rec is not None or st.recipe_hash == h
+                ],
+            }
+            for (n, h), s in report
         ]
         out_console.print_json(json.dumps(payload, allow_nan=False))
         return
@@ -170,3 +179,15 @@ def results_summary(
             )
         out_console.print(view)
         out_console.print(f"overall yield: {s.yield_pct:.1f} % ({s.n_pass} of {s.n} PASS)")
+    if studies:
+        from lumiform.cli.station import _repeat_table
+
+        for study in studies:
+            out_console.print(_repeat_table(study))
+
+
+def _repeatability(rows):
+    """The repeatability studies (``lumiform run --repeat``) among the selected rows."""
+    from lumiform.station.repeat import studies_in
+
+    return studies_in(rows)

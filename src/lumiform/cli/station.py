@@ -1,4 +1,4 @@
-"""The station: ``lumiform rig``, ``teach``, ``recipe`` and ``run`` (a shell over lumiform.station)."""
+"""The station: ``lumiform rig``, ``teach``, ``recipe`` and ``run`` (over lumiform.station)."""
 
 from __future__ import annotations
 
@@ -79,7 +79,15 @@ def rig_show(
             highlight=False,
         )
         view = Table()
-        for col in ("Calibration", "Needed", "Date (UTC)", "Age (days)", "Values", "Hash", "State"):
+        for col in (
+            "Calibration",
+            "Needed",
+            "Date (UTC)",
+            "Age (days)",
+            "Values",
+            "Hash",
+            "State",
+        ):
             view.add_column(col)
         for c in status.calibrations:
             state = {"missing": "[red]missing[/]", "stale": "[yellow]stale[/]"}.get(
@@ -111,7 +119,9 @@ def rig_show(
 def _proposal_table(result) -> Table:
     view = Table(title=f"Taught {result.recipe_path} ({result.recipe_hash[:19]})")
     for col in ("Measurement", "Tool", "Region", "n", "Mean", "σ", "Tolerance ±", "Set by"):
-        view.add_column(col, justify="right" if col in ("n", "Mean", "σ", "Tolerance ±") else "left")
+        view.add_column(
+            col, justify="right" if col in ("n", "Mean", "σ", "Tolerance ±") else "left"
+        )
     for p in result.proposals:
         view.add_row(
             p.name,
@@ -328,9 +338,9 @@ def run_cmd(
         str | None, typer.Option("--part-id", help="With --repeat: the part's id.")
     ] = None,
     store: StoreOpt = None,
-    out: Annotated[
-        Path, typer.Option("--out", help="Folder for reports and kept scans.")
-    ] = Path("lumiform-run"),
+    out: Annotated[Path, typer.Option("--out", help="Folder for reports and kept scans.")] = Path(
+        "lumiform-run"
+    ),
     report: Annotated[
         str, typer.Option("--report", help="Reports for: fail (default), all or none parts.")
     ] = "fail",

@@ -167,15 +167,15 @@ def reconstruct_ps(
             "'photometric_stereo' scan."
         )
     overrides: dict[str, Any] = {}
+    given = scan.pixel_size_mm
     if pixel_size_mm is not None:
-        size = (float(pixel_size_mm[0]), float(pixel_size_mm[1]))
-        overrides["pixel_size_mm"] = list(size)
-    else:
-        size = scan.pixel_size_mm
-    if size is None:
+        given = (float(pixel_size_mm[0]), float(pixel_size_mm[1]))
+        overrides["pixel_size_mm"] = list(given)
+    if given is None:
         raise missing_calibration(
             scan, "reference_plane", also=" and scan.toml [camera] has no pixel_size_mm"
         )
+    size: tuple[float, float] = given
     check_choice(method, photometric.METHODS, "method")
     check_choice(integration, integrate.METHODS, "integration")
     ref = rig_calibration(scan, "reference_plane")

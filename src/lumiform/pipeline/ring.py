@@ -44,8 +44,8 @@ __all__ = [
     "MODES",
     "SIM_RIG",
     "calibrate_from_targets",
-    "ring_calibration_from_meta",
     "reconstruct_ring_scan",
+    "ring_calibration_from_meta",
     "simulate_ring_scan",
     "write_ring_reconstruction",
 ]
@@ -176,17 +176,27 @@ def ring_calibration_from_meta(table: Any, /) -> RingCalibration:
         A key is missing (calibrate the ring again).
     """
     try:
+        def three(values: Any) -> tuple[float, float, float]:
+            a, b, c = (float(v) for v in values)
+            return (a, b, c)
+
         rig = ColorRingRig(
-            ring_radius_mm=tuple(float(v) for v in table["ring_radius_mm"]),
-            ring_height_mm=tuple(float(v) for v in table["ring_height_mm"]),
+            ring_radius_mm=three(table["ring_radius_mm"]),
+            ring_height_mm=three(table["ring_height_mm"]),
             camera_height_mm=float(table["camera_height_mm"]),
             beam_exponent=float(table.get("beam_exponent", 1.0)),
             lobe_exponent=float(table.get("lobe_exponent", 1.0)),
-            gains=tuple(float(v) for v in table["gains"]),
-            crosstalk=tuple(tuple(float(v) for v in row) for row in table["crosstalk"]),
+            gains=three(table["gains"]),
+            crosstalk=(
+                three(table["crosstalk"][0]),
+                three(table["crosstalk"][1]),
+                three(table["crosstalk"][2]),
+            ),
         )
-        radius, height = rig.ring_radius_mm, rig.ring_height_mm
-        incident = tuple(float(np.degrees(np.arctan2(h, r))) for r, h in zip(radius, height))
+        incident = three(
+            np.degrees(np.arctan2(h, r))
+            for r, h in zip(rig.ring_radius_mm, rig.ring_height_mm, strict=True)
+        )
         return RingCalibration(
             rig=rig,
             pixel_size_mm=(float(table["pixel_size_mm"][0]), float(table["pixel_size_mm"][1])),

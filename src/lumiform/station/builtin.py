@@ -64,5 +64,7 @@ def builtin_station(
         )
     if not recipe.exists():
         progress("teaching the demo recipe from 5 good parts")
-        teach_from_rig(rig, recipe, count=5, name="pyramid-50 (built-in station)", progress=progress)
+        teach_from_rig(
+            rig, recipe, count=5, name="pyramid-50 (built-in station)", progress=progress
+        )
     return rig, recipe

@@ -158,7 +158,9 @@ def calibrate_lights(
         if _simulated(config):
             production_scene(rig)
         settings = CaptureSettings(**{**rig.settings.as_dict(), "calibration": "chrome_sphere"})
-        result = capture(rig, settings=settings, present_target=_ask if rig.stage is None else None)
+        result = capture(
+            rig, settings=settings, present_target=_ask if rig.stage is None else None
+        )
         images, source = result.scan.frames["chrome_sphere"], f"captured by {config.source}"
     progress("finding the sphere and its highlights")
     cal = calibrate.calibrate_chrome_sphere(images)

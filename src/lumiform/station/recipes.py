@@ -248,7 +248,10 @@ def _field_mm(recipe: Recipe, reference: Any) -> tuple[float, float] | None:
         return reference.extent_mm
     rig = recipe.rig
     if rig is not None and rig.pixel_size_mm is not None and rig.resolution_px is not None:
-        return (rig.resolution_px[0] * rig.pixel_size_mm[0], rig.resolution_px[1] * rig.pixel_size_mm[1])
+        return (
+            rig.resolution_px[0] * rig.pixel_size_mm[0],
+            rig.resolution_px[1] * rig.pixel_size_mm[1],
+        )
     return None
 
 
@@ -264,7 +267,9 @@ def _regions(recipe: Recipe) -> list[tuple[str, str, tuple[float, float, float, 
     return out
 
 
-def _check_rig_file(recipe: Recipe, config: RigConfig, errors: list[str], checked: list[str]) -> None:
+def _check_rig_file(
+    recipe: Recipe, config: RigConfig, errors: list[str], checked: list[str]
+) -> None:
     spec = recipe.rig
     if spec is None:
         return

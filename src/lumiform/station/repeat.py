@@ -30,8 +30,9 @@ from lumiform.inspect import Recipe
 __all__ = [
     "RepeatabilityRow",
     "RepeatabilityStudy",
-    "repeatability_study",
     "repeatability_sigmas",
+    "repeatability_study",
+    "studies_in",
     "study_from_rows",
 ]
 
@@ -119,7 +120,7 @@ def repeatability_study(
     part_id: str = "",
     requested: int | None = None,
 ) -> RepeatabilityStudy:
-    """Mean, σ and %EV of tolerance per measurement of `recipe` over repeated measurements.
+    r"""Mean, σ and %EV of tolerance per measurement of `recipe` over repeated measurements.
 
     Examples
     --------
@@ -131,40 +132,68 @@ def repeatability_study(
     >>> round(row.sigma, 4), round(row.percent_of_tolerance, 1), row.verdict
     (0.002, 6.0, 'acceptable')
     """
+    limits = {m.name: (m.lower, m.upper, m.unit) for m in recipe.measurements}
+    return _study(measurements, limits, recipe.content_hash, run_id, part_id, requested)
+
+
+def _study(
+    measurements: Sequence[Mapping[str, float | None]],
+    limits: Mapping[str, tuple[float | None, float | None, str]],
+    recipe_hash: str,
+    run_id: str,
+    part_id: str,
+    requested: int | None,
+) -> RepeatabilityStudy:
     rows = []
-    for spec in recipe.measurements:
-        values = np.array(
-            [float(m[spec.name]) for m in measurements if m.get(spec.name) is not None]
-        )
+    for name, (lower, upper, unit) in limits.items():
+        values = np.array([float(v) for m in measurements if (v := m.get(name)) is not None])
         n = int(values.size)
         mean = float(values.mean()) if n else None
         sigma = float(values.std(ddof=1)) if n >= 2 else None
-        tol = None
-        if spec.lower is not None and spec.upper is not None:
-            tol = float(spec.upper - spec.lower)
+        tol = None if lower is None or upper is None else float(upper - lower)
         pct = None if (sigma is None or not tol) else 600.0 * sigma / tol
         if pct is not None and not math.isfinite(pct):
             pct = None
-        rows.append(RepeatabilityRow(spec.name, spec.unit, n, mean, sigma, tol, pct, _verdict(pct)))
+        rows.append(RepeatabilityRow(name, unit, n, mean, sigma, tol, pct, _verdict(pct)))
     return RepeatabilityStudy(
         run_id=run_id,
         part_id=part_id,
         repeats=len(measurements),
         requested=len(measurements) if requested is None else int(requested),
-        recipe_hash=recipe.content_hash,
+        recipe_hash=recipe_hash,
         rows=tuple(rows),
     )
 
 
-def study_from_rows(rows: Sequence[Any], recipe: Recipe, /) -> RepeatabilityStudy:
-    """Rebuild a study from stored rows of one repeatability run (same run id)."""
+def study_from_rows(rows: Sequence[Any], /) -> RepeatabilityStudy:
+    """Rebuild a study from the stored rows of one repeatability run (one run id).
+
+    The limits are the ones each stored result was judged with.
+    """
+    if not rows:
+        raise ValueError("a repeatability study needs at least one stored row")
     results = [r.result for r in rows]
-    return repeatability_study(
+    limits: dict[str, tuple[float | None, float | None, str]] = {}
+    for j in results[0].judgements:
+        if j.kind == "measurement":
+            limits[j.name] = (j.lower, j.upper, j.unit)
+    return _study(
         [dict(r.measurements) for r in results],
-        recipe,
-        run_id=str(rows[0].run_id or "") if rows else "",
-        part_id=str(rows[0].part_id) if rows else "",
+        limits,
+        rows[0].recipe_hash,
+        str(rows[0].run_id or ""),
+        str(rows[0].part_id),
+        None,
     )
+
+
+def studies_in(rows: Sequence[Any], /) -> list[RepeatabilityStudy]:
+    """Every repeatability run among stored rows, in the order they were made."""
+    runs: dict[str, list[Any]] = {}
+    for r in rows:
+        if r.run_kind == "repeatability" and r.run_id:
+            runs.setdefault(r.run_id, []).append(r)
+    return [study_from_rows(group) for group in runs.values()]
 
 
 def repeatability_sigmas(store: Any, /, *, rig_name: str | None = None) -> dict[str, float]:

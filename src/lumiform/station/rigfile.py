@@ -224,7 +224,9 @@ class RigStatus:
         out = []
         for c in self.calibrations:
             if c.problem == "missing":
-                out.append(f"{c.kind}: missing (the rig cannot be reconstructed): run `{c.command}`")
+                out.append(
+                    f"{c.kind}: missing (the rig cannot be reconstructed): run `{c.command}`"
+                )
             elif c.problem == "stale":
                 out.append(
                     f"{c.kind}: {c.age_days:.1f} days old, more than max_calibration_age_days = "
@@ -247,9 +249,7 @@ class RigStatus:
             "devices": dict(self.devices),
             "ready": self.ready,
             "problems": self.problems,
-            "calibrations": [
-                {**c.__dict__, "problem": c.problem} for c in self.calibrations
-            ],
+            "calibrations": [{**c.__dict__, "problem": c.problem} for c in self.calibrations],
             "history": [dict(h) for h in self.history],
         }
 
@@ -309,10 +309,17 @@ def rig_status(
             )
         )
     history = tuple(
-        {"section": h.section, "replaced": h.replaced.isoformat(), "sha256": section_hash(h.values)}
+        {
+            "section": h.section,
+            "replaced": h.replaced.isoformat(),
+            "sha256": section_hash(h.values),
+        }
         for h in cfg.history
     )
-    devices = {"camera": str(cfg.camera.get("backend", "")), "light": str(cfg.light.get("backend"))}
+    devices = {
+        "camera": str(cfg.camera.get("backend", "")),
+        "light": str(cfg.light.get("backend")),
+    }
     return RigStatus(
         path=cfg.source,
         name=str(cfg.rig.get("name", "")),
@@ -348,7 +355,8 @@ def check_calibrations(status: RigStatus, /, *, strict: bool = False) -> list[st
 
 _TEMPLATE = """\
 # A lumiform station: its devices and, below them, their calibrations.
-# `lumiform calibrate … --rig {name}` writes [calibration.*]; `lumiform rig show {name}` shows them.
+# `lumiform calibrate … --rig {name}` writes [calibration.*]; `lumiform rig show {name}`
+# shows them.
 
 [rig]
 name = "{rig_name}"
@@ -382,7 +390,11 @@ def rig_template(*, name: str = "rig.toml", rig_name: str = "simulated station")
 
 
 def write_rig_template(
-    path: str | os.PathLike[str], /, *, rig_name: str = "simulated station", overwrite: bool = False
+    path: str | os.PathLike[str],
+    /,
+    *,
+    rig_name: str = "simulated station",
+    overwrite: bool = False,
 ) -> Path:
     """Write :func:`rig_template` to `path` (atomically); refuse to replace a file."""
     file = Path(path)

@@ -153,7 +153,12 @@ class RunSummary:
 
 
 def _write_report_job(
-    path: str, result: InspectionResult, heightmap: HeightMap, recipe: Recipe, rig: dict, title: str
+    path: str,
+    result: InspectionResult,
+    heightmap: HeightMap,
+    recipe: Recipe,
+    rig: dict,
+    title: str,
 ) -> str:
     """Write one report (runs in the report process)."""
     from lumiform.report.write import write_report
@@ -232,7 +237,8 @@ class Station:
     ) -> None:
         if part_id_from not in PART_ID_SOURCES:
             raise InputError(
-                f"`part_id_from` must be one of {', '.join(PART_ID_SOURCES)}; got {part_id_from!r}."
+                f"`part_id_from` must be one of {', '.join(PART_ID_SOURCES)}; "
+                f"got {part_id_from!r}."
             )
         if report not in REPORT_MODES:
             raise InputError(f"`report` must be one of {', '.join(REPORT_MODES)}; got {report!r}.")

@@ -83,7 +83,9 @@ class SimDefect:
     def label(self) -> str:
         """Short text: kind, size and depth."""
         if self.kind == "scratch":
-            return f"scratch {self.size_mm[0]:.1f}×{self.size_mm[1]:.2f} mm, {self.depth_mm:.2f} mm"
+            return (
+                f"scratch {self.size_mm[0]:.1f}×{self.size_mm[1]:.2f} mm, {self.depth_mm:.2f} mm"
+            )
         return f"{self.kind} Ø{self.size_mm[0]:.1f} mm, {self.depth_mm:.2f} mm"
 
     def reach_mm(self) -> float:
@@ -98,9 +100,13 @@ class SimDefect:
             radius = self.size_mm[0] / 2.0
             rho = np.hypot(du, dv)
             inside = rho < radius
-            h = np.where(inside, sign * self.depth_mm * 0.5 * (1 + np.cos(np.pi * rho / radius)), 0)
+            h = np.where(
+                inside, sign * self.depth_mm * 0.5 * (1 + np.cos(np.pi * rho / radius)), 0
+            )
             dh = np.where(
-                inside, -sign * self.depth_mm * 0.5 * np.pi / radius * np.sin(np.pi * rho / radius), 0
+                inside,
+                -sign * self.depth_mm * 0.5 * np.pi / radius * np.sin(np.pi * rho / radius),
+                0,
             )
             with np.errstate(invalid="ignore", divide="ignore"):
                 gu = np.where(rho > 0, dh * du / rho, 0.0)
@@ -272,7 +278,9 @@ class ProductionScene(SimulatedScene):
         tx, ty = inst.shift_mm
         m = _placement_matrix(H, W, dx, dy, theta, tx, ty)
         flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-        warped = cv2.warpAffine(self._normals, m, (W, H), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+        warped = cv2.warpAffine(
+            self._normals, m, (W, H), flags=flags, borderMode=cv2.BORDER_REPLICATE
+        )
         mask = cv2.warpAffine(
             self._mask, m, (W, H), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
         ).astype(bool)
@@ -325,7 +333,9 @@ class ProductionScene(SimulatedScene):
         q[r0:r1, c0:c1] += s * gu + c * gv
 
 
-def _expose(camera: OrthographicCamera, signal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _expose(
+    camera: OrthographicCamera, signal: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """:meth:`OrthographicCamera.expose` with shot noise as its Gaussian limit, in float32.
 
     Shot noise (Poisson, variance = electrons) and read noise are drawn as one
@@ -374,17 +384,17 @@ def production_scene(rig: Rig, /) -> ProductionScene:
     if not isinstance(scene, SimulatedScene) or rig.modality != "photometric_stereo":
         raise InputError(
             "the simulated production line needs the simulated photometric-stereo rig "
-            "(`[camera] backend = \"simulated\"`, `[rig] modality = \"photometric_stereo\"`)."
+            '(`[camera] backend = "simulated"`, `[rig] modality = "photometric_stereo"`).'
         )
     if scene.rig.ring.mode != "distant":
         raise InputError(
             "the simulated production line renders the ring's distant mode; remove "
-            "`light.mode = \"near\"` from the rig file for `lumiform run`."
+            '`light.mode = "near"` from the rig file for `lumiform run`.'
         )
     line = ProductionScene(scene.part_name, rig=scene.rig, seed=scene.seed)
     for device in (rig.camera, rig.light):
         if getattr(device, "scene", None) is scene:
-            device.scene = line  # type: ignore[attr-defined]
+            device.scene = line  # type: ignore[union-attr]
     rig.stage = line
     rig.extra_meta = line.describe()
     return line

@@ -47,7 +47,14 @@ from lumiform.station.recipes import archive_recipe, golden_model_name
 from lumiform.store.files import read_recipe, write_golden_model
 from lumiform.types import HeightMap
 
-__all__ = ["Proposal", "TeachResult", "read_taught_recipe", "teach", "teach_from_rig", "teach_heightmaps"]
+__all__ = [
+    "Proposal",
+    "TeachResult",
+    "read_taught_recipe",
+    "teach",
+    "teach_from_rig",
+    "teach_heightmaps",
+]
 
 Progress = Callable[[str], None]
 
@@ -158,7 +165,13 @@ def _footprint(mean: HeightMap) -> tuple[float, float, float, float]:
     return (max(x0, -half_w), max(y0, -half_h), min(x1, half_w), min(y1, half_h))
 
 
-_FLOORS = {"width": "px2", "length": "px2", "height": 0.05, "volume_above": "0.5%", "Sq": 0.002}
+_FLOORS: dict[str, str | float] = {
+    "width": "px2",
+    "length": "px2",
+    "height": 0.05,
+    "volume_above": "0.5%",
+    "Sq": 0.002,
+}
 
 
 def _floor(tool: str, mean: float, pixel_mm: float) -> float:
@@ -174,7 +187,7 @@ def _round_tol(value: float) -> float:
     """Round a tolerance up to two significant digits (never below the value)."""
     if value <= 0:
         return value
-    digits = 1 - int(math.floor(math.log10(value)))
+    digits = 1 - math.floor(math.log10(value))
     return math.ceil(value * 10**digits) / 10**digits
 
 
@@ -303,7 +316,7 @@ def teach_heightmaps(
             }
             for p in proposals
         ],
-        "defect_rule": [{**rule, "region_mm": [round(v, 3) for v in rule["region_mm"]]}],
+        "defect_rule": [{**rule, "region_mm": [round(v, 3) for v in regions["part"]]}],
     }
     header = (
         "# Starter recipe written by `lumiform teach`: review the tolerances before production.\n"
