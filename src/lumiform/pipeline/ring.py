@@ -176,6 +176,7 @@ def ring_calibration_from_meta(table: Any, /) -> RingCalibration:
         A key is missing (calibrate the ring again).
     """
     try:
+
         def three(values: Any) -> tuple[float, float, float]:
             a, b, c = (float(v) for v in values)
             return (a, b, c)

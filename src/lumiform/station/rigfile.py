@@ -365,9 +365,9 @@ max_calibration_age_days = 30.0
 
 [camera]
 backend = "simulated"            # a camera behind a 4-segment ring light (seed 002's station)
-width_px = 1296
-height_px = 966
-pixel_size_mm = [0.075, 0.075]   # the simulator's truth; the calibration measures it
+width_px = {width_px}
+height_px = {height_px}
+pixel_size_mm = [{px}, {px}]   # the simulator's truth; the calibration measures it
 bit_depth = 12
 exposure_us = 10000.0
 
@@ -384,9 +384,22 @@ calibration = "none"             # lights come from [calibration.lights], not a 
 """
 
 
-def rig_template(*, name: str = "rig.toml", rig_name: str = "simulated station") -> str:
-    """The text of a starter rig file: the simulated photometric-stereo station."""
-    return _TEMPLATE.format(name=name, rig_name=rig_name)
+def rig_template(
+    *,
+    name: str = "rig.toml",
+    rig_name: str = "simulated station",
+    width_px: int = 1296,
+    height_px: int = 966,
+    pixel_size_mm: float = 0.075,
+) -> str:
+    """The text of a starter rig file: the simulated photometric-stereo station.
+
+    The default camera is the seed's (Basler acA1300-30gm, 1296 × 966) seeing
+    a 97 × 72 mm field; a smaller grid over the same field is quicker (tests).
+    """
+    return _TEMPLATE.format(
+        name=name, rig_name=rig_name, width_px=width_px, height_px=height_px, px=pixel_size_mm
+    )
 
 
 def write_rig_template(
@@ -395,14 +408,19 @@ def write_rig_template(
     *,
     rig_name: str = "simulated station",
     overwrite: bool = False,
+    **camera: Any,
 ) -> Path:
-    """Write :func:`rig_template` to `path` (atomically); refuse to replace a file."""
+    """Write :func:`rig_template` to `path` (atomically); refuse to replace a file.
+
+    `camera` takes ``width_px``, ``height_px`` and ``pixel_size_mm`` of
+    :func:`rig_template`.
+    """
     file = Path(path)
     if file.exists() and not overwrite:
         raise InputError(
             f"{file} already exists; choose another name, or remove it to start afresh."
         )
-    text = rig_template(name=file.name, rig_name=rig_name)
+    text = rig_template(name=file.name, rig_name=rig_name, **camera)
     parse_rig(text, source=str(file))
     atomic_write_bytes(file, text.encode("utf-8"))
     return file

@@ -247,8 +247,6 @@ class Station:
         self.rig_path = Path(rig)
         self.recipe_path = Path(recipe)
         self.config = load_rig(self.rig_path)
-        self.status = rig_status(self.config)
-        self.warnings = check_calibrations(self.status, strict=strict)
         self.recipe = read_recipe(self.recipe_path)
         check_model_link(self.recipe)
         checked = check_recipe(self.recipe_path, rig=self.config)
@@ -257,7 +255,8 @@ class Station:
                 f"{self.recipe_path} does not fit the rig {self.rig_path}: {checked.errors[0]} "
                 f"(`lumiform recipe check {self.recipe_path} --rig {self.rig_path}` lists all)."
             )
-        self.warnings += list(checked.warnings)
+        self.status = rig_status(self.config)
+        self.warnings = check_calibrations(self.status, strict=strict) + list(checked.warnings)
         archive_recipe(self.recipe_path)
         self.simulated = self.config.camera.get("backend") == "simulated"
         if part_id_from == "serial" and not self.simulated:
