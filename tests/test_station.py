@@ -171,7 +171,7 @@ def test_recipe_check_catches_a_replaced_model_and_another_rig(tmp_path, station
     model.write_bytes(model.read_bytes() + b"\0")
     res = check_recipe(recipe)
     assert not res.ok and "does not match its hash" in res.errors[0]
-    with pytest.raises(InputError, match="does not match its hash.*lumiform teach"):
+    with pytest.raises(InputError, match=r"does not match its hash.*lumiform teach"):
         Station(rig=rig, recipe=recipe, store=str(tmp_path / "r.db"))
     assert main(["recipe", "check", str(recipe)]) == 2
     assert not (tmp_path / "r.db").exists()  # refused before the store was opened
@@ -284,3 +284,17 @@ def test_inspect_prints_the_fail_reasons(tmp_path, station, capsys):
     code = main(["inspect", str(scan), "--recipe", str(recipe), "--no-store"])
     out = capsys.readouterr().out
     assert code == 1 and "FAIL" in out and "height:" in out
+
+
+@pytest.mark.slow
+def test_the_example_recipe_passes_its_own_part(tmp_path):
+    from lumiform.io import write_scan
+    from lumiform.pipeline import inspect_source
+    from lumiform.sim import simulate_ps_scan
+    from lumiform.store import read_recipe
+
+    recipe = read_recipe(Path(__file__).parents[1] / "examples" / "pyramid-50.toml")
+    scan = write_scan(simulate_ps_scan("pyramid-50", seed=0), tmp_path / "scan")
+    result, _hm, _scan = inspect_source(scan, recipe)
+    assert result.verdict == "PASS", result.reasons
+    assert result.measurements["height"] == pytest.approx(25.0, abs=0.05)
