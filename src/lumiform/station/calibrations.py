@@ -247,6 +247,8 @@ def calibrate_reference_plane(
         The board was not found; no light calibration for the Z scale.
     """
     config = load_rig(rig_file)
+    if config.modality == "structured_light":
+        return _sl_reference(rig_file, config, progress)
     chess = Chessboard.parse(board, square_mm=square_mm)
     if inputs:
         images, source = _images_of(inputs, "board")
@@ -283,6 +285,57 @@ def calibrate_reference_plane(
         )
         method += f"; Z scale from a {float(known_height_mm):g} mm part (seed §5.4.2)"
     return _write(rig_file, config, "reference_plane", values, method, source)
+
+
+def _sl_reference(
+    rig_file: str | os.PathLike[str], config: RigConfig, progress: Progress
+) -> CalibrationOutcome:
+    """The seed's L, t, d model of a simulated structured-light rig (seed 001 §2.3)."""
+    if not _simulated(config):
+        raise InputError(
+            "the reference-plane (L, t, d) calibration of a real structured-light rig needs its "
+            "screen captures at several distances (seed 001 §2.3), which this command does not "
+            "read yet: calibrate with lumiform.structured.calibrate_reference_plane and write "
+            "[calibration.sl_reference] with lumiform.station.update_calibration."
+        )
+    from lumiform import structured
+    from lumiform.acquire.rig import _sim_camera
+    from lumiform.sim import OrthographicCamera
+    from lumiform.sim.structured import StructuredLightRig, simulate_reference_calibration
+
+    cam = _sim_camera(config.camera, OrthographicCamera(256, 192, (0.2, 0.2), bit_depth=12))
+    rig = StructuredLightRig(camera=cam, **config.sl)
+    shape = (
+        int(config.projector.get("height_px", 768)),
+        int(config.projector.get("width_px", 1024)),
+    )
+    distances = (0.0, 20.0, 40.0, 60.0)
+    progress(
+        f"rendering projector lines on a screen at {', '.join(f'{d:g}' for d in distances)} mm"
+    )
+    cc = simulate_reference_calibration(rig, shape, distances_mm=distances, seed=0)
+    progress("fitting L, t, d to the line captures")
+    cal = structured.calibrate_reference_plane(
+        cc.line_captures,
+        cc.target_captures,
+        cc.distances_mm,
+        cc.line_patterns,
+        target_pitch_mm=cc.target_pitch_mm,
+    )
+    m = cal.model
+    values = {
+        "L_mm": m.L_mm,
+        "t_mm": m.t_mm,
+        "d_mm": m.d_mm,
+        "proj_origin_px": m.proj_origin_px,
+        "proj_pitch_mm": m.proj_pitch_mm,
+        "cam_origin_px": m.cam_origin_px,
+        "cam_pitch_mm": m.cam_pitch_mm,
+        "axis": m.axis,
+        "line_rms_mm": float(cal.line_rms_mm),
+    }
+    method = "seed 001 §2.3: line fits on a screen at " + ", ".join(f"{d:g}" for d in distances)
+    return _write(rig_file, config, "sl_reference", values, method + " mm", "simulated screen")
 
 
 def _measured_height(
