@@ -89,7 +89,8 @@ def main() -> None:
             summary = station.run(args.parts, on_part=on_part)
             loop_s = time.perf_counter() - t1
         drained_s = time.perf_counter() - t1
-        n_reports = len(list((d / "run" / "reports").glob("*.html"))) if args.report != "none" else 0
+        reports = d / "run" / "reports"
+        n_reports = len(list(reports.glob("*.html"))) if reports.is_dir() else 0
     load_after = os.getloadavg()
     stages = ("capture_s", "reconstruct_s", "inspect_s", "store_s", "report_s", "cycle_s")
     print()
@@ -104,9 +105,7 @@ def main() -> None:
     print("|---|---|---|")
     for stage in stages:
         values = np.array([r.timings[stage] for r in records])
-        label = {"report_s": "report (queue only)", "cycle_s": "**cycle**"}.get(
-            stage, stage[:-2]
-        )
+        label = {"report_s": "report (queue only)", "cycle_s": "**cycle**"}.get(stage, stage[:-2])
         print(f"| {label} | {statistics.median(values):.3f} | {np.percentile(values, 95):.3f} |")
     print()
     print(

@@ -255,7 +255,7 @@ def test_rig_file_capture_equals_simulation(truth, tmp_path):
         ("[camera]\nbackend = 'basler'\n", r"line 2: unknown camera backend 'basler'; valid"),
         ("[light]\nbackend = 'dmx'\n", "unknown light backend 'dmx'"),
         ("[lights]\nx = 1\n", r"line 1: unknown table `\[lights\]`"),
-        ("[camera]\nwidth_px = 'wide'\n", "line 2: `camera.width_px` must be an integer"),
+        ("[camera]\nwidth_px = 'wide'\n", "line 2: `camera.width_px` must be a valid integer"),
         ("[camera]\nwidth_px = 10\nnoise = 1 2\n", "not valid TOML: .*line 3"),
         ("[light]\nbackend = 'serial'\n", "needs `light.port`"),
         (

@@ -344,7 +344,7 @@ def test_ring_cli_capture(ring_truth, tmp_path):
         ),
         (
             "[rig]\nmodality = 'structured_light'\n[sl]\noversample = 'many'\n",
-            "`sl.oversample` must be an integer",
+            "`sl.oversample` must be a valid integer",
         ),
         (
             "[rig]\nmodality = 'structured_light'\n[camera]\nbackend = 'replay'\nfolder = 'x'\n"

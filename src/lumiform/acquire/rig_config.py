@@ -54,13 +54,15 @@ of :class:`lumiform.sim.PhotometricRig` (simulated rig) or of the SL-120W ring
 from __future__ import annotations
 
 import os
-import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pydantic import ConfigDict, create_model
+
+from lumiform._schema import FileModel, toml_line, validate_file
 from lumiform.acquire.rig_calibration import (
     HistoryEntry,
     RigCalibrations,
@@ -128,133 +130,197 @@ class RigConfig:
         return None if value is None else float(value)
 
 
-_T_FLOAT, _T_INT, _T_STR, _T_BOOL, _T_LIST, _T_TABLE, _T_STR_OR_LIST = (
-    "a number",
-    "an integer",
-    "a string",
-    "true or false",
-    "an array",
-    "a table",
-    "a string or an array",
+# ---------------------------------------------------------------------- the file's schema
+#
+# One pydantic model per table (and per backend for [camera], [light] and
+# [projector]); the keys a user set are kept as a plain dict (what open_rig
+# reads, with its defaults for the rest). Values are strict: a number written
+# as text is refused, as is a table where a value belongs.
+
+
+class _Table(FileModel):
+    """A rig-file table: unknown keys and NaN refused, values strictly typed."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+
+class _CameraCommon(_Table):
+    backend: str = "simulated"
+    model: str | None = None
+    exposure_us: float | None = None
+    gain_db: float | None = None
+    pixel_format: str | None = None
+    trigger_mode: str | None = None
+    pixel_size_mm: list[Any] | None = None
+
+
+class _SimulatedCamera(_CameraCommon):
+    width_px: int | None = None
+    height_px: int | None = None
+    bit_depth: int | None = None
+    full_well_e: float | None = None
+    read_noise_e: float | None = None
+    noise: bool | None = None
+
+
+class _ReplayCamera(_CameraCommon):
+    folder: str | None = None
+    frame_period_s: float | None = None
+    bit_depth: int | None = None
+
+
+class _OpenCVCamera(_CameraCommon):
+    index: int | None = None
+    source: str | None = None
+    api: str | None = None
+    width_px: int | None = None
+    height_px: int | None = None
+    fps: float | None = None
+    frame_period_s: float | None = None
+
+
+class _GenICamCamera(_CameraCommon):
+    cti: str | None = None
+    serial_number: str | None = None
+    device_id: str | None = None
+    index: int | None = None
+    trigger_source: str | None = None
+    trigger_activation: str | None = None
+    num_buffers: int | None = None
+
+
+class _PylonCamera(_CameraCommon):
+    serial_number: str | None = None
+    trigger_source: str | None = None
+    trigger_activation: str | None = None
+    num_buffers: int | None = None
+
+
+_CAMERA_MODELS: dict[str, type[_Table]] = {
+    "simulated": _SimulatedCamera,
+    "replay": _ReplayCamera,
+    "opencv": _OpenCVCamera,
+    "genicam": _GenICamCamera,
+    "pylon": _PylonCamera,
+}
+
+
+class _LightCommon(_Table):
+    backend: str = "none"
+    model: str | None = None
+    n_segments: int | None = None
+    intensities: list[Any] | None = None
+    sequence: list[Any] | None = None
+    delay_us: float | None = None
+    trigger_width_us: float | None = None
+    strobe_width_us: float | None = None
+    frame_period_us: float | None = None
+    inner_diameter_mm: float | None = None
+    outer_diameter_mm: float | None = None
+    working_distance_mm: float | None = None
+    directions: list[Any] | None = None
+
+
+class _SimulatedLight(_LightCommon):
+    mode: str | None = None
+
+
+_Commands = create_model(  # the serial controller's command strings, by name
+    "_Commands",
+    __base__=_Table,
+    **{name: (str | None, None) for name in SerialCommands().as_dict()},  # type: ignore[call-overload]
 )
 
 
-_CAMERA_COMMON = {
-    "backend": _T_STR,
-    "model": _T_STR,
-    "exposure_us": _T_FLOAT,
-    "gain_db": _T_FLOAT,
-    "pixel_format": _T_STR,
-    "trigger_mode": _T_STR,
-    "pixel_size_mm": _T_LIST,
+class _SerialLight(_LightCommon):
+    port: str | None = None
+    baudrate: int | None = None
+    timeout_ms: float | None = None
+    command_retries: int | None = None
+    exclusive: bool | None = None
+    commands: dict[str, Any] | None = None
+
+
+_LIGHT_MODELS: dict[str, type[_Table]] = {
+    "simulated": _SimulatedLight,
+    "serial": _SerialLight,
+    "none": _LightCommon,
 }
 
 
-_CAMERA_KEYS = {
-    "simulated": {
-        **_CAMERA_COMMON,
-        "width_px": _T_INT,
-        "height_px": _T_INT,
-        "bit_depth": _T_INT,
-        "full_well_e": _T_FLOAT,
-        "read_noise_e": _T_FLOAT,
-        "noise": _T_BOOL,
-    },
-    "replay": {
-        **_CAMERA_COMMON,
-        "folder": _T_STR,
-        "frame_period_s": _T_FLOAT,
-        "bit_depth": _T_INT,
-    },
-    "opencv": {
-        **_CAMERA_COMMON,
-        "index": _T_INT,
-        "source": _T_STR,
-        "api": _T_STR,
-        "width_px": _T_INT,
-        "height_px": _T_INT,
-        "fps": _T_FLOAT,
-        "frame_period_s": _T_FLOAT,
-    },
-    "genicam": {
-        **_CAMERA_COMMON,
-        "cti": _T_STR,
-        "serial_number": _T_STR,
-        "device_id": _T_STR,
-        "index": _T_INT,
-        "trigger_source": _T_STR,
-        "trigger_activation": _T_STR,
-        "num_buffers": _T_INT,
-    },
-    "pylon": {
-        **_CAMERA_COMMON,
-        "serial_number": _T_STR,
-        "trigger_source": _T_STR,
-        "trigger_activation": _T_STR,
-        "num_buffers": _T_INT,
-    },
+class _PsScene(_Table):
+    part: str | None = None
+    seed: int | None = None
+    exposure: float | None = None
+    shadows: bool | None = None
+    supersample: int | None = None
+    part_albedo: float | None = None
+    base_albedo: float | None = None
+    sphere_radius_mm: float | None = None
+
+
+class _SlScene(_Table):
+    part: str | None = None
+    seed: int | None = None
+    albedo: float | None = None
+
+
+class _RingScene(_Table):
+    part: str | None = None
+    seed: int | None = None
+
+
+_SCENE_MODELS: dict[str, type[_Table]] = {
+    "photometric_stereo": _PsScene,
+    "structured_light": _SlScene,
+    "color_ring": _RingScene,
 }
 
 
-_LIGHT_COMMON = {
-    "backend": _T_STR,
-    "model": _T_STR,
-    "n_segments": _T_INT,
-    "intensities": _T_LIST,
-    "sequence": _T_LIST,
-    "delay_us": _T_FLOAT,
-    "trigger_width_us": _T_FLOAT,
-    "strobe_width_us": _T_FLOAT,
-    "frame_period_us": _T_FLOAT,
-    "inner_diameter_mm": _T_FLOAT,
-    "outer_diameter_mm": _T_FLOAT,
-    "working_distance_mm": _T_FLOAT,
-    "directions": _T_LIST,
+class _Capture(_Table):
+    timeout_ms: float | None = None
+    retries: int | None = None
+    dark_level: float | None = None
+    min_lit_fraction: float | None = None
+    saturation_fraction: float | None = None
+    calibration: str | None = None
+    sphere_radius_mm: float | None = None
+
+
+class _RigTable(_Table):
+    name: str | None = None
+    modality: str | None = None
+    max_calibration_age_days: float | None = None
+
+
+class _ProjectorCommon(_Table):
+    backend: str = "simulated"
+    width_px: int | None = None
+    height_px: int | None = None
+    refresh_hz: float | None = None
+    settle_frames: float | None = None
+    latency_ms: float | None = None
+
+
+class _WindowProjector(_ProjectorCommon):
+    display: str | None = None
+    monitor: int | None = None
+
+
+_PROJECTOR_MODELS: dict[str, type[_Table]] = {
+    "simulated": _ProjectorCommon,
+    "window": _WindowProjector,
 }
 
 
-_LIGHT_KEYS = {
-    "simulated": {**_LIGHT_COMMON, "mode": _T_STR},
-    "serial": {
-        **_LIGHT_COMMON,
-        "port": _T_STR,
-        "baudrate": _T_INT,
-        "timeout_ms": _T_FLOAT,
-        "command_retries": _T_INT,
-        "exclusive": _T_BOOL,
-        "commands": _T_TABLE,
-    },
-    "none": _LIGHT_COMMON,
-}
-
-
-_COMMAND_KEYS = dict.fromkeys(SerialCommands().as_dict(), _T_STR)
-
-
-_SCENE_KEYS = {
-    "part": _T_STR,
-    "seed": _T_INT,
-    "exposure": _T_FLOAT,
-    "shadows": _T_BOOL,
-    "supersample": _T_INT,
-    "part_albedo": _T_FLOAT,
-    "base_albedo": _T_FLOAT,
-    "sphere_radius_mm": _T_FLOAT,
-}
-
-
-_CAPTURE_KEYS = {
-    "timeout_ms": _T_FLOAT,
-    "retries": _T_INT,
-    "dark_level": _T_FLOAT,
-    "min_lit_fraction": _T_FLOAT,
-    "saturation_fraction": _T_FLOAT,
-    "calibration": _T_STR,
-    "sphere_radius_mm": _T_FLOAT,
-}
-
-
-_RIG_KEYS = {"name": _T_STR, "modality": _T_STR, "max_calibration_age_days": _T_FLOAT}
+class _Patterns(_Table):
+    scheme: str | None = None
+    bits: int | None = None
+    axis: str | None = None
+    stripe_px: float | None = None
+    periods_px: list[Any] | None = None
+    steps: int | None = None
+    white_black: bool | None = None
 
 
 _TABLES = (
@@ -284,40 +350,6 @@ PROJECTOR_BACKENDS = ("simulated", "window")
 """Projector backends a rig file can name (``window``: full screen on a display)."""
 
 
-_PROJECTOR_COMMON = {
-    "backend": _T_STR,
-    "width_px": _T_INT,
-    "height_px": _T_INT,
-    "refresh_hz": _T_FLOAT,
-    "settle_frames": _T_FLOAT,
-    "latency_ms": _T_FLOAT,
-}
-
-
-_PROJECTOR_KEYS = {
-    "simulated": _PROJECTOR_COMMON,
-    "window": {**_PROJECTOR_COMMON, "display": _T_STR, "monitor": _T_INT},
-}
-
-
-_PATTERN_KEYS = {
-    "scheme": _T_STR,
-    "bits": _T_INT,
-    "axis": _T_STR,
-    "stripe_px": _T_FLOAT,
-    "periods_px": _T_LIST,
-    "steps": _T_INT,
-    "white_black": _T_BOOL,
-}
-
-
-_SCENE_KEYS_BY_MODALITY = {
-    "photometric_stereo": _SCENE_KEYS,
-    "structured_light": {"part": _T_STR, "seed": _T_INT, "albedo": _T_FLOAT},
-    "color_ring": {"part": _T_STR, "seed": _T_INT},
-}
-
-
 _PS_ONLY_CAPTURE = ("calibration", "sphere_radius_mm")
 
 
@@ -330,42 +362,28 @@ _MODALITY_TABLES = {
 }
 
 
-def _kind_of(tp: type) -> str:
-    return {
-        float: _T_FLOAT,
-        int: _T_INT,
-        bool: _T_BOOL,
-        str: _T_STR,
-        list: _T_LIST,
-    }.get(tp, _T_STR_OR_LIST)
+def _annotation(tp: type) -> Any:
+    """The pydantic type of one simulator option (``object``: a string or an array)."""
+    if tp is object:
+        return str | list[Any] | None
+    return tp | None
 
 
-def _sl_keys() -> dict[str, str]:
+def _options_model(name: str, types: Mapping[str, type]) -> type[_Table]:
+    fields: dict[str, Any] = {key: (_annotation(tp), None) for key, tp in types.items()}
+    return create_model(name, __base__=_Table, **fields)
+
+
+def _sl_model() -> type[_Table]:
     from lumiform.acquire.sim_modalities import sl_option_types
 
-    return {k: _kind_of(t) for k, t in sl_option_types().items()}
+    return _options_model("_SlOptions", sl_option_types())
 
 
-def _ring_keys() -> dict[str, str]:
+def _ring_model() -> type[_Table]:
     from lumiform.acquire.sim_modalities import ring_option_types
 
-    return {k: _kind_of(t) for k, t in ring_option_types().items()}
-
-
-def _line_of(text: str, table: str, key: str | None = None) -> int | None:
-    """1-based line of `key` in `[table]` (or of the table header), if found."""
-    current = ""
-    header = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
-    for number, line in enumerate(text.splitlines(), start=1):
-        match = header.match(line)
-        if match:
-            current = match.group(1).replace('"', "").replace("'", "")
-            if key is None and current == table:
-                return number
-            continue
-        if key is not None and current == table and re.match(rf"^\s*{re.escape(key)}\s*=", line):
-            return number
-    return None
+    return _options_model("_RingOptions", ring_option_types())
 
 
 class _Checker:
@@ -374,7 +392,8 @@ class _Checker:
         self.source = source
 
     def where(self, table: str, key: str | None = None) -> str:
-        line = _line_of(self.text, table, key)
+        path = tuple(table.split(".")) + ((key,) if key is not None else ())
+        line = toml_line(self.text, path) if key is not None else _header_line(self.text, table)
         return f"{self.source}, line {line}" if line else self.source
 
     def table(self, doc: Mapping[str, Any], name: str) -> dict[str, Any]:
@@ -386,27 +405,19 @@ class _Checker:
             )
         return dict(value)
 
-    def keys(self, values: Mapping[str, Any], allowed: Mapping[str, str], table: str, for_: str):
-        for key, value in values.items():
-            if key not in allowed:
+    def validate(
+        self, values: Mapping[str, Any], model: type[_Table], table: str, for_: str
+    ) -> dict[str, Any]:
+        """Check `values` against `model`; return the keys set, as given."""
+        allowed = sorted(model.model_fields)
+        for key in values:
+            if key not in model.model_fields:
                 raise InputError(
                     f"{self.where(table, key)}: unknown key `{table}.{key}`{for_}. Valid keys: "
-                    f"{', '.join(sorted(allowed))}."
+                    f"{', '.join(allowed)}."
                 )
-            kind = allowed[key]
-            ok = {
-                _T_FLOAT: isinstance(value, int | float) and not isinstance(value, bool),
-                _T_INT: isinstance(value, int) and not isinstance(value, bool),
-                _T_STR: isinstance(value, str),
-                _T_BOOL: isinstance(value, bool),
-                _T_LIST: isinstance(value, list),
-                _T_TABLE: isinstance(value, dict),
-                _T_STR_OR_LIST: isinstance(value, str | list),
-            }[kind]
-            if not ok:
-                raise InputError(
-                    f"{self.where(table, key)}: `{table}.{key}` must be {kind}; got {value!r}."
-                )
+        validate_file(model, dict(values), source=self.source, text=self.text, prefix=(table,))
+        return dict(values)
 
     def backend(
         self, values: Mapping[str, Any], table: str, valid: tuple[str, ...], default: str
@@ -419,6 +430,15 @@ class _Checker:
                 f"{', '.join(repr(v) for v in valid)}{hint}."
             )
         return str(name)
+
+
+def _header_line(text: str, table: str) -> int | None:
+    """1-based line of the header ``[table]`` (or of its first subtable), if any."""
+    for number, line in enumerate(text.splitlines(), start=1):
+        head = line.split("#", 1)[0].strip().replace(" ", "")
+        if head == f"[{table}]" or head.startswith((f"[{table}.", f"[[{table}]]")):
+            return number
+    return None
 
 
 def parse_rig(
@@ -467,7 +487,7 @@ def parse_rig(
                 f"{', '.join(f'[{t}]' for t in _TABLES)}."
             )
     rig = check.table(doc, "rig")
-    check.keys(rig, _RIG_KEYS, "rig", "")
+    check.validate(rig, _RigTable, "rig", "")
     modality = rig.get("modality", "photometric_stereo")
     if modality not in MODALITIES:
         raise InputError(
@@ -491,7 +511,7 @@ def parse_rig(
             )
     camera = check.table(doc, "camera")
     cam_backend = check.backend(camera, "camera", CAMERA_BACKENDS, "simulated")
-    check.keys(camera, _CAMERA_KEYS[cam_backend], "camera", f" for backend {cam_backend!r}")
+    check.validate(camera, _CAMERA_MODELS[cam_backend], "camera", f" for backend {cam_backend!r}")
     camera["backend"] = cam_backend
     light = check.table(doc, "light")
     ps = modality == "photometric_stereo"
@@ -507,10 +527,15 @@ def parse_rig(
             f"photometric-stereo light sequence; modality {modality!r} captures without one "
             "(use 'none' or leave `[light]` out)."
         )
-    check.keys(light, _LIGHT_KEYS[light_backend], "light", f" for backend {light_backend!r}")
+    check.validate(light, _LIGHT_MODELS[light_backend], "light", f" for backend {light_backend!r}")
     light["backend"] = light_backend
     if "commands" in light:
-        check.keys(light["commands"], _COMMAND_KEYS, "light.commands", "")
+        if not isinstance(light["commands"], dict):
+            raise InputError(
+                f"{check.where('light', 'commands')}: `light.commands` must be a table "
+                "([light.commands])."
+            )
+        check.validate(light["commands"], _Commands, "light.commands", "")
     if light_backend == "serial" and "port" not in light:
         raise InputError(
             f"{check.where('light')}: the serial light needs `light.port` (for example "
@@ -530,14 +555,14 @@ def parse_rig(
             "stream URL, a video file or an image pattern like 'frames/part_%02d.png')."
         )
     scene = check.table(doc, "scene")
-    check.keys(scene, _SCENE_KEYS_BY_MODALITY[modality], "scene", f" for modality {modality!r}")
+    check.validate(scene, _SCENE_MODELS[modality], "scene", f" for modality {modality!r}")
     if scene and cam_backend != "simulated":
         raise InputError(
             f"{check.where('scene')}: `[scene]` describes the simulator's scene; it cannot "
             f"apply to camera backend {cam_backend!r}. Remove it."
         )
     capture = check.table(doc, "capture")
-    check.keys(capture, _CAPTURE_KEYS, "capture", "")
+    check.validate(capture, _Capture, "capture", "")
     for key in _PS_ONLY_CAPTURE:
         if key in capture and not ps:
             raise InputError(
@@ -553,9 +578,9 @@ def parse_rig(
             PROJECTOR_BACKENDS,
             "simulated" if cam_backend in ("simulated", "replay") else "window",
         )
-        check.keys(
+        check.validate(
             projector,
-            _PROJECTOR_KEYS[proj_backend],
+            _PROJECTOR_MODELS[proj_backend],
             "projector",
             f" for backend {proj_backend!r}",
         )
@@ -567,9 +592,9 @@ def parse_rig(
                 "with the 'window' projector."
             )
         patterns = check.table(doc, "patterns")
-        check.keys(patterns, _PATTERN_KEYS, "patterns", "")
+        check.validate(patterns, _Patterns, "patterns", "")
         sl = check.table(doc, "sl")
-        check.keys(sl, _sl_keys(), "sl", " (the simulated structured-light rig)")
+        check.validate(sl, _sl_model(), "sl", " (the simulated structured-light rig)")
         if sl and cam_backend != "simulated":
             raise InputError(
                 f"{check.where('sl')}: `[sl]` sets up the simulated structured-light rig; it "
@@ -578,7 +603,7 @@ def parse_rig(
         extra = {"projector": projector, "patterns": patterns, "sl": sl}
     elif modality == "color_ring":
         ring = check.table(doc, "ring")
-        check.keys(ring, _ring_keys(), "ring", "")
+        check.validate(ring, _ring_model(), "ring", "")
         extra = {"ring": ring}
     return RigConfig(
         rig,
