@@ -378,6 +378,7 @@ backend = "simulated"
 part = "pyramid-50"
 seed = 0
 supersample = 1
+shadows = false                  # on this ring the seed pyramid casts no shadow on itself
 
 [capture]
 calibration = "none"             # lights come from [calibration.lights], not a sphere per part
