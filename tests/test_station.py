@@ -298,3 +298,23 @@ def test_the_example_recipe_passes_its_own_part(tmp_path):
     result, _hm, _scan = inspect_source(scan, recipe)
     assert result.verdict == "PASS", result.reasons
     assert result.measurements["height"] == pytest.approx(25.0, abs=0.05)
+
+
+@pytest.mark.slow
+def test_structured_light_rig_calibration_feeds_reconstruction(tmp_path):
+    """The seed's L, t, d model is fitted on the simulated SL rig and used by `reconstruct sl`."""
+    from lumiform.pipeline.sl import reconstruct_sl
+
+    rig = tmp_path / "sl.toml"
+    rig.write_text('[rig]\nname = "sl"\nmodality = "structured_light"\n')
+    scan = read_scan(capture_from_rig_file(rig, tmp_path / "raw").path)
+    with pytest.raises(CalibrationError, match="calibrate reference-plane --rig"):
+        reconstruct_sl(scan)
+    calibrate_reference_plane(rig, board="9x6", square_mm=5.0)
+    cfg = load_rig(rig)
+    assert cfg.calibration.sl_reference.L_mm == pytest.approx(1218.0, rel=0.03)
+    scan = read_scan(capture_from_rig_file(rig, tmp_path / "scan").path)
+    rec = reconstruct_sl(scan)
+    assert rec.heightmap.meta["calibration"]["model_from"] == "rig_calibration.sl_reference"
+    top = float(np.nanmax(rec.height_camera_mm))
+    assert top == pytest.approx(10.0, abs=0.6)  # pyramid-20 is 10 mm high

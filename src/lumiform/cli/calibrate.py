@@ -174,6 +174,14 @@ def calibrate_reference_plane(
             progress=_progress(status),
         )
     _report(outcome)
+    if outcome.kind == "sl_reference":
+        v = outcome.values
+        out_console.print(
+            f"  L {v['L_mm']:.2f} mm, t {v['t_mm']:.2f} mm, d {v['d_mm']:.2f} mm (line fit RMS "
+            f"{v['line_rms_mm']:.3f} mm)",
+            highlight=False,
+        )
+        return
     dx, dy = outcome.values["pixel_size_mm"]
     out_console.print(
         f"  pixel size {dx:.6f} × {dy:.6f} mm (corner residual {outcome.values['rms_mm']:.4f} "
