@@ -318,3 +318,35 @@ def test_structured_light_rig_calibration_feeds_reconstruction(tmp_path):
     assert rec.heightmap.meta["calibration"]["model_from"] == "rig_calibration.sl_reference"
     top = float(np.nanmax(rec.height_camera_mm))
     assert top == pytest.approx(10.0, abs=0.6)  # pyramid-20 is 10 mm high
+
+
+@pytest.mark.slow
+def test_ctrl_c_finishes_the_part_and_stops(tmp_path, station):
+    """SIGINT during `lumiform run`: the part in progress is finished and recorded, exit 2."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    store = tmp_path / "r.db"
+    cmd = [sys.executable, "-m", "lumiform.cli", "run", "--rig", str(station["rig"])]
+    cmd += ["--recipe", str(station["recipe"]), "--count", "40", "--report", "none"]
+    cmd += ["--store", str(store)]
+    env = {**os.environ, "COLUMNS": "200"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout is not None
+    lines = []
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if "SN000002" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    printed = [ln for ln in lines + out.splitlines() if "SN0000" in ln]
+    assert proc.returncode == 2, err
+    assert "stopped after" in err and "recorded whole" in err
+    with SQLiteStore(store, readonly=True) as db:
+        assert db.count() == len(printed) < 40
