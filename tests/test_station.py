@@ -334,7 +334,8 @@ def test_ctrl_c_finishes_the_part_and_stops(tmp_path, station):
     cmd += ["--recipe", str(station["recipe"]), "--count", "40", "--report", "none"]
     cmd += ["--store", str(store)]
     env = {**os.environ, "COLUMNS": "200"}
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    pipe = subprocess.PIPE
+    proc = subprocess.Popen(cmd, stdout=pipe, stderr=pipe, text=True, env=env)
     assert proc.stdout is not None
     lines = []
     deadline = time.monotonic() + 300
