@@ -351,3 +351,22 @@ def test_ctrl_c_finishes_the_part_and_stops(tmp_path, station):
     assert "stopped after" in err and "recorded whole" in err
     with SQLiteStore(store, readonly=True) as db:
         assert db.count() == len(printed) < 40
+
+
+def test_procam_calibration_goes_into_the_rig_file(tmp_path):
+    from test_procam import BOARD, _exact_corners
+
+    from lumiform.calibrate.procam import calibrate_procam_from_corners
+    from lumiform.station.calibrations import calibrate_procam_into_rig
+
+    cams, prjs = _exact_corners()
+    cal = calibrate_procam_from_corners(
+        cams, prjs, board=BOARD, camera_size_px=(640, 480), projector_size_px=(256, 192)
+    )
+    rig = tmp_path / "sl.toml"
+    rig.write_text('[rig]\nmodality = "structured_light"\n')
+    outcome = calibrate_procam_into_rig(rig, cal, source="captures/")
+    section = load_rig(rig).calibration.procam
+    assert section.camera.fx_px == pytest.approx(cal.camera.fx)
+    assert section.translation_mm == pytest.approx(cal.translation_mm)
+    assert section.views == len(cal.views) and outcome.sha256.startswith("sha256:")

@@ -35,10 +35,11 @@ it and its residuals::
 The kinds (:data:`SECTIONS`): ``camera`` (intrinsics and lens distortion),
 ``reference_plane`` (pixel size on the base plane and Z scale), ``lights``
 (photometric-stereo directions and intensities), ``ring`` (colour-ring
-geometry, gains and crosstalk) and ``sl_reference`` (the structured-light
-seed's L, t, d model). :data:`REQUIRED` says which a modality needs before
-``reconstruct`` can run; :func:`section_hash` is the content hash a scan and
-every record carry for each calibration used.
+geometry, gains and crosstalk), ``sl_reference`` (the structured-light
+seed's L, t, d model) and ``procam`` (a calibrated camera–projector pair).
+:data:`REQUIRED` says which a modality needs before ``reconstruct`` can run;
+:func:`section_hash` is the content hash a scan and every record carry for
+each calibration used.
 
 Everything is validated by pydantic models (:class:`lumiform._schema.FileModel`):
 an unknown key, a value of the wrong type or out of range raises one
@@ -64,6 +65,7 @@ __all__ = [
     "CameraSection",
     "HistoryEntry",
     "LightsSection",
+    "ProcamSection",
     "ReferencePlaneSection",
     "RigCalibrations",
     "RingSection",
@@ -171,6 +173,33 @@ class SlReferenceSection(_Section):
     line_rms_mm: Annotated[float, Field(ge=0)] = 0.0
 
 
+class _Intrinsics(FileModel):
+    fx_px: Positive
+    fy_px: Positive
+    cx_px: float
+    cy_px: float
+    width_px: Annotated[int, Field(ge=1)]
+    height_px: Annotated[int, Field(ge=1)]
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+    k3: float = 0.0
+
+
+class ProcamSection(_Section):
+    """A camera–projector pair (``lumiform calibrate procam --rig``; Moreno & Taubin 2012)."""
+
+    camera: _Intrinsics
+    projector: _Intrinsics
+    rotation_vector_rad: tuple[float, float, float]
+    translation_mm: tuple[float, float, float]
+    camera_rms_px: Annotated[float, Field(ge=0)]
+    projector_rms_px: Annotated[float, Field(ge=0)]
+    stereo_rms_px: Annotated[float, Field(ge=0)]
+    views: Annotated[int, Field(ge=1)] = 1
+
+
 class RigCalibrations(FileModel):
     """The ``[calibration]`` tables of a rig file (each None until calibrated)."""
 
@@ -179,6 +208,7 @@ class RigCalibrations(FileModel):
     lights: LightsSection | None = None
     ring: RingSection | None = None
     sl_reference: SlReferenceSection | None = None
+    procam: ProcamSection | None = None
 
     def present(self) -> dict[str, _Section]:
         """The calibrations present, by section name."""
@@ -192,12 +222,12 @@ class RigCalibrations(FileModel):
 class HistoryEntry(FileModel):
     """A calibration that was replaced (``[[history]]``)."""
 
-    section: Literal["camera", "reference_plane", "lights", "ring", "sl_reference"]
+    section: Literal["camera", "reference_plane", "lights", "ring", "sl_reference", "procam"]
     replaced: _dt.datetime
     values: dict[str, Any]
 
 
-SECTIONS = ("camera", "reference_plane", "lights", "ring", "sl_reference")
+SECTIONS = ("camera", "reference_plane", "lights", "ring", "sl_reference", "procam")
 """Names of the calibration tables (``[calibration.<name>]``)."""
 
 
@@ -215,6 +245,8 @@ CALIBRATE_COMMANDS = {
     "lights": "lumiform calibrate lights --rig {rig}",
     "ring": "lumiform calibrate ring RING_SCAN --rig {rig}",
     "sl_reference": "lumiform calibrate reference-plane --rig {rig}",
+    "procam": "lumiform calibrate procam CAPTURES --projector 1024x768 --board 9x7 "
+    "--square-mm 75 --rig {rig}",
 }
 """The command that writes each section (``{rig}`` is the rig file)."""
 

@@ -231,6 +231,7 @@ def calibrate_procam(
     out: Annotated[
         Path | None, typer.Option("--out", help="Write the calibration as TOML.")
     ] = None,
+    rig: RigOption = None,
 ) -> None:
     """Calibrate a camera–projector pair from chessboard poses under Gray code.
 
@@ -257,5 +258,9 @@ def calibrate_procam(
     if out is not None:
         procam_io.write_procam_calibration(out, cal)
         out_console.print(f"wrote {out}")
-    else:
-        err_console.print("[yellow]nothing saved: give --out procam.toml[/]")
+    if rig is not None:
+        from lumiform.station.calibrations import calibrate_procam_into_rig
+
+        _report(calibrate_procam_into_rig(rig, cal, source=str(folder)))
+    if out is None and rig is None:
+        err_console.print("[yellow]nothing saved: give --rig rig.toml or --out procam.toml[/]")

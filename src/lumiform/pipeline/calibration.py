@@ -28,6 +28,8 @@ _COMMANDS = {
     "ring": "lumiform calibrate ring RING_SCAN --rig {rig}",
     "sl_reference": "lumiform calibrate reference-plane --rig {rig}",
     "camera": "lumiform calibrate camera PHOTOS… --board 9x6 --square-mm 25 --rig {rig}",
+    "procam": "lumiform calibrate procam CAPTURES --projector WxH --board 9x7 --square-mm 75 "
+    "--rig {rig}",
 }
 
 _WHAT = {
@@ -36,6 +38,7 @@ _WHAT = {
     "ring": "no colour-ring calibration",
     "sl_reference": "no structured-light reference-plane model (L, t, d)",
     "camera": "no camera calibration",
+    "procam": "no projector–camera calibration",
 }
 
 

@@ -46,6 +46,7 @@ __all__ = [
     "CalibrationOutcome",
     "calibrate_camera_into_rig",
     "calibrate_lights",
+    "calibrate_procam_into_rig",
     "calibrate_reference_plane",
     "calibrate_ring_into_rig",
 ]
@@ -364,20 +365,8 @@ def calibrate_camera_into_rig(
 ) -> CalibrationOutcome:
     """Write a chessboard camera calibration into ``[calibration.camera]``."""
     config = load_rig(rig_file)
-    cam = calibration.intrinsics
-    lens = cam.distortion
     values = {
-        "fx_px": cam.fx,
-        "fy_px": cam.fy,
-        "cx_px": cam.cx,
-        "cy_px": cam.cy,
-        "width_px": cam.width_px,
-        "height_px": cam.height_px,
-        "k1": lens.k1,
-        "k2": lens.k2,
-        "p1": lens.p1,
-        "p2": lens.p2,
-        "k3": lens.k3,
+        **_intrinsics(calibration.intrinsics),
         "rms_px": calibration.rms_px,
         "views": len(calibration.views),
     }
@@ -432,3 +421,44 @@ def calibrate_ring_into_rig(
     }
     method = "flat target + sphere cap, variable projection (seed 000 illumination calibration)"
     return _write(rig_file, config, "ring", values, method, f"scan {scan_path}")
+
+
+def _intrinsics(cam: Any) -> dict[str, Any]:
+    lens = cam.distortion
+    return {
+        "fx_px": cam.fx,
+        "fy_px": cam.fy,
+        "cx_px": cam.cx,
+        "cy_px": cam.cy,
+        "width_px": cam.width_px,
+        "height_px": cam.height_px,
+        "k1": lens.k1,
+        "k2": lens.k2,
+        "p1": lens.p1,
+        "p2": lens.p2,
+        "k3": lens.k3,
+    }
+
+
+def calibrate_procam_into_rig(
+    rig_file: str | os.PathLike[str], calibration: Any, /, *, source: str = ""
+) -> CalibrationOutcome:
+    """Write a camera–projector calibration (:func:`lumiform.calibrate.procam.calibrate_procam`).
+
+    Stored in ``[calibration.procam]`` with both devices' intrinsics, the
+    rotation and translation from camera to projector and the residuals.
+    """
+    config = load_rig(rig_file)
+    values = {
+        "camera": _intrinsics(calibration.camera),
+        "projector": _intrinsics(calibration.projector),
+        "rotation_vector_rad": list(calibration.rotation_vector_rad),
+        "translation_mm": list(calibration.translation_mm),
+        "camera_rms_px": calibration.camera_rms_px,
+        "projector_rms_px": calibration.projector_rms_px,
+        "stereo_rms_px": calibration.stereo_rms_px,
+        "views": len(calibration.views),
+    }
+    poses = len(calibration.views)
+    method = f"Gray code + chessboard {calibration.board.describe()}, {poses} poses"
+    return _write(rig_file, config, "procam", values, method, source)

@@ -264,6 +264,8 @@ def _summary(kind: str, sec: Any) -> str:
         return f"{len(sec.directions)} directions, circle RMS {sec.circle_rms_px:.2f} px"
     if kind == "ring":
         return f"gains {', '.join(f'{g:.3f}' for g in sec.gains)}, residual {sec.residual_rms:.4f}"
+    if kind == "procam":
+        return f"stereo RMS {sec.stereo_rms_px:.3f} px, {sec.views} poses"
     return f"L {sec.L_mm:.1f} mm, t {sec.t_mm:.1f} mm, d {sec.d_mm:.1f} mm"
 
 
