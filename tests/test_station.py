@@ -354,10 +354,9 @@ def test_ctrl_c_finishes_the_part_and_stops(tmp_path, station):
 
 
 def test_procam_calibration_goes_into_the_rig_file(tmp_path):
-    from test_procam import BOARD, _exact_corners
-
     from lumiform.calibrate.procam import calibrate_procam_from_corners
     from lumiform.station.calibrations import calibrate_procam_into_rig
+    from test_procam import BOARD, _exact_corners
 
     cams, prjs = _exact_corners()
     cal = calibrate_procam_from_corners(
