@@ -94,9 +94,7 @@ class _Section(FileModel):
         return value if value.tzinfo is not None else value.replace(tzinfo=_dt.UTC)
 
 
-class CameraSection(_Section):
-    """Pinhole intrinsics and Brown–Conrady distortion (``lumiform calibrate camera``)."""
-
+class _Intrinsics(FileModel):
     fx_px: Positive
     fy_px: Positive
     cx_px: float
@@ -108,6 +106,11 @@ class CameraSection(_Section):
     p1: float = 0.0
     p2: float = 0.0
     k3: float = 0.0
+
+
+class CameraSection(_Section, _Intrinsics):
+    """Pinhole intrinsics and Brown–Conrady distortion (``lumiform calibrate camera``)."""
+
     rms_px: Annotated[float, Field(ge=0)]
     views: Annotated[int, Field(ge=1)] = 1
 
@@ -171,20 +174,6 @@ class SlReferenceSection(_Section):
     cam_pitch_mm: Positive
     axis: Literal["x", "y"] = "x"
     line_rms_mm: Annotated[float, Field(ge=0)] = 0.0
-
-
-class _Intrinsics(FileModel):
-    fx_px: Positive
-    fy_px: Positive
-    cx_px: float
-    cy_px: float
-    width_px: Annotated[int, Field(ge=1)]
-    height_px: Annotated[int, Field(ge=1)]
-    k1: float = 0.0
-    k2: float = 0.0
-    p1: float = 0.0
-    p2: float = 0.0
-    k3: float = 0.0
 
 
 class ProcamSection(_Section):
