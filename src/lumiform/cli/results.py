@@ -136,6 +136,8 @@ def results_summary(
         rows = db.query(**_filters(verdict, part, recipe_hash, since, until))
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
+        if r.run_kind == "repeatability":
+            continue  # one part measured again and again: summarised below, not capability
         key = ("", "") if rec is not None else (r.recipe_hash, r.recipe_name)
         groups.setdefault(key, []).append(r.result)
     report = []
