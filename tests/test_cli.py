@@ -127,7 +127,7 @@ def test_calibrate_camera_on_opencv_sample(shared_data, tmp_path, capsys):
 def test_calibrate_camera_without_board_is_exit_2(tmp_path, capsys):
     blank = tmp_path / "blank.png"
     lio.write_image(blank, np.full((120, 160), 128, np.uint8))
-    assert main(["calibrate", "camera", str(blank), "--board", "9x6"]) == 2
+    assert main(["calibrate", "camera", str(blank), "--board", "9x6", "--square-mm", "25"]) == 2
     assert "error:" in capsys.readouterr().err
 
 

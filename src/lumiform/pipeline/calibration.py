@@ -33,7 +33,7 @@ _COMMANDS = {
 }
 
 _WHAT = {
-    "reference_plane": "no pixel size on the base plane",
+    "reference_plane": "no camera pixel size on the base plane",
     "lights": "no light calibration",
     "ring": "no colour-ring calibration",
     "sl_reference": "no structured-light reference-plane model (L, t, d)",

@@ -95,7 +95,7 @@ def light_directions(scan: Scan) -> tuple[np.ndarray, str]:
     raise missing_calibration(
         scan,
         "lights",
-        also=", it holds no chrome-sphere images (role 'chrome_sphere') and scan.toml has no "
+        also=", it holds no chrome sphere images (role 'chrome_sphere') and scan.toml has no "
         "[lights] directions",
     )
 

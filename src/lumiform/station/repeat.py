@@ -125,8 +125,8 @@ def repeatability_study(
     Examples
     --------
     >>> from lumiform.inspect import parse_recipe
-    >>> r = parse_recipe('name = "p"\\n[[measurement]]\\nname = "h"\\ntool = "height"\\n'
-    ...                  'nominal = 25\\ntol = 0.1\\n')
+    >>> r = parse_recipe('name = "p"\n[[measurement]]\nname = "h"\ntool = "height"\n'
+    ...                  'nominal = 25\ntol = 0.1\n')
     >>> s = repeatability_study([{"h": 25.0}, {"h": 25.002}, {"h": 24.998}], r)
     >>> row = s.rows[0]
     >>> round(row.sigma, 4), round(row.percent_of_tolerance, 1), row.verdict
