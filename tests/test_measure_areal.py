@@ -70,6 +70,15 @@ def vv_sin(q):
     return A * ((1 - q) * math.cos(math.pi * q) + math.sin(math.pi * q) / math.pi)
 
 
+def sinusoid_sk():
+    # ISO 13565-2: least-squares line through the curve A cos(π mr) in the 40 % window
+    # of least secant slope. By symmetry [0, 0.4] and [0.6, 1] tie; the first is taken.
+    # Sk is minus the line's slope: 12/w³ ∫ (m − w/2) h(m) dm over the window of width w.
+    w = 0.4
+    cov, _ = integrate.quad(lambda m: (m - w / 2) * A * math.cos(math.pi * m), 0, w)
+    return -12 * cov / w**3
+
+
 def sinusoid_truth():
     sdr, _ = integrate.quad(
         lambda t: math.sqrt(1 + (A * K * math.cos(t)) ** 2) - 1, 0, 2 * math.pi, epsabs=1e-14
@@ -83,7 +92,7 @@ def sinusoid_truth():
         "sku": 1.5,
         "sdq": A * K / math.sqrt(2),
         "sdr": sdr / (2 * math.pi),
-        "sk_mm": A * (1 - math.cos(0.4 * math.pi)) / 0.4,
+        "sk_mm": sinusoid_sk(),
         "vmp_mm3_per_mm2": vm_sin(0.1),
         "vmc_mm3_per_mm2": vm_sin(0.8) - vm_sin(0.1),
         "vvc_mm3_per_mm2": vv_sin(0.1) - vv_sin(0.8),
@@ -184,7 +193,7 @@ class TestSmoke:
             else:
                 assert isinstance(value, float) and math.isfinite(value), f.name
         assert par.n_pixels == W * H
-        assert par.n_gradient_pixels == W * H  # one-sided differences at the border
+        assert par.n_cells == (W - 1) * (H - 1)  # the grid cells of the triangulation
         assert par.p_mr == 0.1 and par.q_mr == 0.8
 
     def test_as_rows(self):
@@ -207,8 +216,8 @@ class TestSinusoid:
     @pytest.mark.parametrize("name", list(sinusoid_truth()))
     def test_vs_closed_form(self, name):
         # discretisation at 143 px per period: Sa 3e-6 (mid-point rule of |sin|), the
-        # moments exact, Sdq/Sdr −0.03 %/−0.06 % (central difference: sin(kΔ)/kΔ),
-        # volumes < 1e-4. The 0.5 % target holds for all; most are far inside it.
+        # moments exact, Sdq/Sdr −0.008 %/−0.016 % (two-point difference:
+        # sin(kΔ/2)/(kΔ/2)), volumes < 1e-4. The 0.5 % target holds for all.
         par = areal_parameters(sinusoid_map())
         assert rel_err(getattr(par, name), sinusoid_truth()[name]) < TARGET
 
@@ -224,9 +233,10 @@ class TestSinusoid:
     @pytest.mark.parametrize("c", [-0.9, -0.3, 0.0, 0.5, 0.9])
     def test_material_ratio(self, c):
         got = material_ratio(sinusoid_map(), c * A)
-        assert got == pytest.approx(math.acos(c) / math.pi, abs=1e-3)
-        # 1e-3 absolute is one column in 1000: the sine's symmetric sample pairs differ
-        # by rounding only, which shifts their mid-ranks by up to half a column
+        assert got == pytest.approx(math.acos(c) / math.pi, abs=1.01e-3)
+        # 1e-3 absolute is one column in 1000: Smr counts a height that the map holds
+        # (c = 0 is sin(0)) with all its pixels, which adds up to one column (pair) to
+        # the continuous value
         if c != 0.0:
             assert rel_err(got, math.acos(c) / math.pi) < TARGET
 
@@ -244,7 +254,11 @@ class TestSinusoid:
     def test_smr_smc_inverse(self):
         hm = sinusoid_map()
         mr = np.linspace(0.05, 0.95, 19)
-        np.testing.assert_allclose(material_ratio(hm, height_at_material_ratio(hm, mr)), mr)
+        # inverse between the heights the map holds; where mr lands on one (a column
+        # pair of the sine, 2 in 1000 columns), Smr counts it whole: +1/1000
+        got = material_ratio(hm, height_at_material_ratio(hm, mr))
+        np.testing.assert_allclose(got, mr, atol=1.0001e-3)
+        np.testing.assert_allclose(material_ratio(hm, height_at_material_ratio(hm, 0.0517)), 0.0517)
 
     def test_volume_functions(self):
         hm = sinusoid_map()
@@ -375,12 +389,11 @@ class TestNaN:
         hm = with_holes(sinusoid_map())
         par = areal_parameters(hm)
         assert par.n_pixels == int(hm.mask.sum())
-        # only valid pixels with no valid neighbour along x or y drop out of Sdq, Sdr
-        v = np.pad(hm.mask, 1)  # False outside the map
-        has_x = v[1:-1, :-2] | v[1:-1, 2:]
-        has_y = v[:-2, 1:-1] | v[2:, 1:-1]
-        assert par.n_gradient_pixels == int((hm.mask & has_x & has_y).sum())
-        assert par.n_gradient_pixels > 0.97 * par.n_pixels  # ≈ 1 − 2·0.1²
+        # Sdr's cells need four valid corners: (1 − 0.1)⁴ = 66 % of them
+        m = hm.mask
+        cells = m[:-1, :-1] & m[:-1, 1:] & m[1:, :-1] & m[1:, 1:]
+        assert par.n_cells == int(cells.sum())
+        assert par.n_cells == pytest.approx(0.9**4 * (W - 1) * (H - 1), rel=0.01)
 
     def test_nan_pixel_never_enters(self):
         # a NaN hole and the same map with the hole cropped away agree exactly on the
@@ -455,7 +468,12 @@ class TestInvalid:
             areal_parameters(HeightMap(np.zeros((1, 10)), (0.01, 0.01)))
         z = np.full((5, 5), np.nan)
         z[::2, ::2] = 0.0  # isolated pixels: no valid neighbour
-        with pytest.raises(InputError, match="valid neighbour along both x and y"):
+        with pytest.raises(InputError, match="no pair of valid neighbouring pixels along x"):
+            areal_parameters(HeightMap(z, (0.01, 0.01)))
+        z = np.full((5, 5), np.nan)
+        z[2, :] = 0.0
+        z[:, 2] = 0.0  # a cross: pairs along x and y, but no cell with four valid corners
+        with pytest.raises(InputError, match="no grid cell has four valid corners"):
             areal_parameters(HeightMap(z, (0.01, 0.01)))
 
 

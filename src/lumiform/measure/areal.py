@@ -14,34 +14,41 @@ Definitions as implemented (n valid pixels, z relative to the mean):
   ``Sv = −min z`` (a positive depth, as ISO 25178-2:2012), ``Sz = Sp + Sv``,
   ``Ssk = mean z³ / Sq³``, ``Sku = mean z⁴ / Sq⁴`` (NaN for a perfectly flat map,
   where Sq = 0 and they are undefined).
-* Hybrid: central differences ``∂z/∂x = (z[r, c+1] − z[r, c−1]) / 2dx`` and
-  ``∂z/∂y = (z[r−1, c] − z[r+1, c]) / 2dy`` (y up); where one of the two
-  neighbours is missing (map border, next to NaN) the one-sided difference to
-  the other, as :func:`numpy.gradient` does at edges; a valid pixel without a
-  valid neighbour along x or along y is left out.
-  ``Sdq = sqrt(mean(∂z/∂x² + ∂z/∂y²))``, ``Sdr = mean(sqrt(1 + ∂z/∂x² + ∂z/∂y²)) − 1``
-  (a ratio; × 100 for %). For a sinusoid of wavelength λ sampled at Δ the
-  central difference scales the slope by ``sin(kΔ)/(kΔ)``, ``k = 2π/λ``: −0.07 %
-  at 100 pixels per period (Sdq; twice that for Sdr, which grows as Sdq²).
+* Hybrid (ISO 25178-2:2021 §4.3 and Annex D, the grid forms of the integrals):
+  ``Sdq = sqrt(mean(Δz_x / dx)² + mean(Δz_y / dy)²)`` from the two-point differences
+  between neighbouring valid pixels, each direction averaged over its own pairs
+  (``Δz_x = z[r, c+1] − z[r, c]``, ``Δz_y = z[r−1, c] − z[r, c]``, y up); ``Sdr`` is the
+  area of the triangulated surface over the projected area, minus 1: each grid cell
+  with four valid corners is split into two triangles along one diagonal and along
+  the other, and the two areas are averaged (ISO 25178-2:2021 Eq. D.15) — the cell's
+  four corner triangles, each spanned by one x edge and one y edge. A step wall one
+  pixel wide enters as the ramp it is sampled as, so a step of height h adds exactly
+  ``dy·(sqrt(dx² + h²) − dx)`` per row to the area. On a sinusoid of wavelength λ
+  sampled at Δ the two-point difference scales the slope by ``sin(kΔ/2)/(kΔ/2)``,
+  k = 2π/λ: −0.016 % at 100 pixels per period for Sdq (a quarter of the central
+  difference's −0.066 %); at a one-pixel step the central difference spreads the
+  jump over two pixels at half the slope and gives Sdq 1/√2 (−29 %) of this.
 * Material ratio curve: the valid heights sorted from the highest; each distinct
   height ``v`` (counted ``m`` times with ``C`` heights above it) sits at material
   ratio ``(C + m/2) / n`` (mid-rank plotting position), and the curve is linear
   between those points, constant beyond the end points. ``Smc(mr)`` (height at
-  material ratio ``mr``) reads it, ``Smr(c)`` (material ratio at height ``c``)
-  is its inverse (0 above the highest point, 1 below the lowest). Mid-ranks make
-  the curve second-order accurate for sampled smooth surfaces, including
-  repeated heights (a profile extruded along y).
-* Functional (ISO 25178-2 §4.5 / ISO 13565-2): the secant of the material ratio
-  curve spanning Δmr = 40 % is slid from mr = 0 to 60 % in steps of 0.1 %; the
-  one of least slope (smallest ``|dz/dmr|``) is the equivalent straight line. Its
-  heights at mr = 0 and 100 % bound the core: ``Sk`` is their difference;
+  material ratio ``mr``) reads it. ``Smr(c)`` (material ratio at height ``c``) is
+  the fraction of the surface at or above ``c`` (ISO 25178-2 §4.5.1): ``(C + m)/n``
+  when ``c`` is one of the heights (a flat plateau at ``c`` counts whole), the
+  curve's inverse between them (0 above the highest point, 1 below the lowest).
+  Mid-ranks make the curve second-order accurate for sampled smooth surfaces,
+  including repeated heights (a profile extruded along y).
+* Functional (ISO 13565-2:1996 §4, ISO 25178-2:2021 Annex B.1): the secant of the
+  material ratio curve spanning Δmr = 40 % is slid from mr = 0 to 60 % in steps of
+  0.01 %; the window where its slope is least (smallest ``|dz/dmr|``, the first one
+  on a tie) is the central region, and the **equivalent straight line** is the
+  least-squares line (height on material ratio) through the curve's points inside
+  it. Its heights at mr = 0 and 100 % bound the core: ``Sk`` is their difference;
   ``Smr1 = Smr(upper)``, ``Smr2 = Smr(lower)``. The peak area above the core,
   ``A1 = mean(max(z − upper, 0))``, and the valley area below it,
   ``A2 = mean(max(lower − z, 0))``, are turned into triangles of equal area:
   ``Spk = 2 A1 / Smr1``, ``Svk = 2 A2 / (1 − Smr2)`` (0 when there is no peak or
-  valley area). ISO 13565-2 fits the equivalent line to the curve points inside
-  that window by least squares instead of using the secant; the two coincide
-  where the core of the curve is straight.
+  valley area).
 * Volume, in mm³/mm² (= mm; × 1000 gives the customary ml/m²):
   ``Vm(mr) = mean(max(z − Smc(mr), 0))`` (material above the level of ratio mr),
   ``Vv(mr) = mean(max(Smc(mr) − z, 0))`` (void below it);
@@ -51,8 +58,9 @@ Definitions as implemented (n valid pixels, z relative to the mean):
 
 References
 ----------
-ISO 25178-2:2012, Geometrical product specifications (GPS) — Surface texture:
-Areal — Part 2: Terms, definitions and surface texture parameters.
+ISO 25178-2:2021, Geometrical product specifications (GPS) — Surface texture:
+Areal — Part 2: Terms, definitions and surface texture parameters (and its 2012
+edition).
 ISO 13565-2:1996, Surface texture: Profile method — Surfaces having stratified
 functional properties — Part 2: Height characterization using the linear
 material ratio curve.
@@ -81,7 +89,7 @@ __all__ = [
 ]
 
 _SECANT_WIDTH = 0.40  # Δmr of the equivalent-line secant (ISO 13565-2, ISO 25178-2)
-_SECANT_STEPS = 1000  # the secant slides over a 0.1 % grid of material ratio
+_SECANT_STEPS = 10000  # the secant slides over a 0.01 % grid of material ratio
 
 
 @dataclass(frozen=True)
@@ -119,9 +127,9 @@ class ArealParameters:
         the height map's ``meta["filter"]``.
     n_pixels : int
         Valid pixels used for the height, material-ratio and volume parameters.
-    n_gradient_pixels : int
-        Valid pixels with a valid neighbour along x and along y, used for ``sdq``
-        and ``sdr``.
+    n_cells : int
+        Grid cells with four valid corners, whose triangulated area gives ``sdr``
+        (``sdq`` uses every pair of valid neighbours).
     """
 
     sa_mm: float
@@ -146,7 +154,7 @@ class ArealParameters:
     q_mr: float
     filter_state: str
     n_pixels: int
-    n_gradient_pixels: int
+    n_cells: int
 
     def as_rows(self) -> list[tuple[str, float, str]]:
         """``(symbol, value, unit)`` for each parameter, in ISO 25178-2 order, for tables."""
@@ -190,24 +198,45 @@ def _centred_heights(heightmap: HeightMap) -> tuple[np.ndarray, float]:
 
 @dataclass(frozen=True)
 class _Curve:
-    """Material ratio curve: heights `height` (descending) at ratios `mr` (ascending)."""
+    """Material ratio curve of sorted heights (module docstring).
 
-    mr: np.ndarray
+    ``height`` holds every valid height, descending. ``levels`` are the distinct
+    heights (descending); ``mr`` the mid-rank ratio of each level, ``(C + m/2)/n``
+    with ``C`` heights above it and ``m`` equal to it, and ``at_or_above`` its
+    ``(C + m)/n``.
+    """
+
     height: np.ndarray
+    levels: np.ndarray
+    mr: np.ndarray
+    at_or_above: np.ndarray
 
     @classmethod
     def from_heights(cls, z: np.ndarray) -> _Curve:
-        values, counts = np.unique(z, return_counts=True)  # ascending
-        values, counts = values[::-1], counts[::-1]
-        above = np.cumsum(counts) - counts
-        return cls((above + 0.5 * counts) / z.size, values)
+        height = np.sort(z)[::-1]
+        n = height.size
+        first = np.ones(n, dtype=bool)
+        first[1:] = height[1:] != height[:-1]
+        starts = np.flatnonzero(first)
+        counts = np.diff(np.append(starts, n))
+        return cls(height, height[starts], (starts + 0.5 * counts) / n, (starts + counts) / n)
+
+    @property
+    def n(self) -> int:
+        return int(self.height.size)
 
     def smc(self, mr: float | np.ndarray) -> np.ndarray:
-        return np.asarray(np.interp(np.asarray(mr, dtype=np.float64), self.mr, self.height))
+        """Height at material ratio `mr` (linear between the levels' mid-ranks)."""
+        return np.asarray(np.interp(np.asarray(mr, dtype=np.float64), self.mr, self.levels))
 
     def smr(self, c: float | np.ndarray) -> np.ndarray:
+        """Fraction of the surface at or above `c` (module docstring)."""
         c_arr = np.asarray(c, dtype=np.float64)
-        return np.asarray(np.interp(c_arr, self.height[::-1], self.mr[::-1], left=1.0, right=0.0))
+        out = np.interp(c_arr, self.levels[::-1], self.mr[::-1], left=1.0, right=0.0)
+        # on a level every pixel of the level is at or above c (a flat plateau counts whole)
+        k = np.clip(np.searchsorted(-self.levels, -c_arr), 0, self.levels.size - 1)
+        out = np.where(self.levels[k] == c_arr, self.at_or_above[k], out)
+        return np.asarray(out)
 
 
 def _check_ratio(mr: Any, name: str) -> np.ndarray:
@@ -223,39 +252,56 @@ def _scalar_or_array(arr: np.ndarray) -> float | np.ndarray:
     return float(arr) if arr.ndim == 0 else arr
 
 
-def _axis_difference(z: np.ndarray, step_mm: float, axis: int) -> np.ndarray:
-    """dz/d(index) / step along `axis`: central, else one-sided, else NaN."""
-    pad = [(0, 0), (0, 0)]
-    pad[axis] = (1, 1)
-    padded = np.pad(z, pad, constant_values=np.nan)
-    n = z.shape[axis]
-    before = np.take(padded, np.arange(0, n), axis=axis)
-    after = np.take(padded, np.arange(2, n + 2), axis=axis)
-    central = (after - before) / (2.0 * step_mm)
-    forward = (after - z) / step_mm
-    backward = (z - before) / step_mm
-    out = np.where(np.isfinite(central), central, forward)
-    return np.where(np.isfinite(out), out, backward)
+@dataclass(frozen=True)
+class _Hybrid:
+    sdq: float
+    sdr: float
+    n_cells: int
 
 
-def _gradients(heightmap: HeightMap) -> tuple[np.ndarray, np.ndarray]:
-    """∂z/∂x, ∂z/∂y at the valid pixels that have a valid neighbour along both axes."""
-    z = heightmap.z_mm.astype(np.float64)
-    dx, dy = heightmap.pixel_size_mm
-    if z.shape[0] < 2 or z.shape[1] < 2:
+def _check_gradient_grid(shape: tuple[int, int]) -> None:
+    if shape[0] < 2 or shape[1] < 2:
         raise InputError(
             f"Sdq and Sdr need height differences along x and y, so a map of at least "
-            f"2 × 2 pixels; got {z.shape[0]} × {z.shape[1]}."
+            f"2 × 2 pixels; got {shape[0]} × {shape[1]}."
         )
-    gx = _axis_difference(z, dx, axis=1)
-    gy = -_axis_difference(z, dy, axis=0)  # y up: the row index grows downward
-    ok = heightmap.mask & np.isfinite(gx) & np.isfinite(gy)  # central skips z itself
-    if not ok.any():
+
+
+def _hybrid(heightmap: HeightMap) -> _Hybrid:
+    """Sdq (two-point differences) and Sdr (ISO 25178-2:2021 Eq. D.15 triangulation)."""
+    z = heightmap.z_mm.astype(np.float64, copy=False)
+    dx, dy = heightmap.pixel_size_mm
+    _check_gradient_grid(heightmap.shape)
+    gx = np.diff(z, axis=1) / dx  # (H, W−1): NaN where a neighbour is invalid
+    gy = -np.diff(z, axis=0) / dy  # (H−1, W): y up, the row index grows downward
+    ok_x, ok_y = np.isfinite(gx), np.isfinite(gy)
+    if not ok_x.any() or not ok_y.any():
         raise InputError(
-            "no valid pixel has a valid neighbour along both x and y, so Sdq and Sdr "
-            "cannot be computed; the valid region is too thin or too fragmented."
+            "no pair of valid neighbouring pixels along "
+            f"{'x' if not ok_x.any() else 'y'}, so Sdq and Sdr cannot be computed; the "
+            "valid region is too thin or too fragmented."
         )
-    return gx[ok], gy[ok]
+    gx2 = np.square(gx, out=gx)
+    gy2 = np.square(gy, out=gy)
+    sdq = float(np.sqrt(np.mean(gx2[ok_x]) + np.mean(gy2[ok_y])))
+    # the four corner triangles of each cell pair its bottom or top x edge with its
+    # left or right y edge; each has area ½ dx dy sqrt(1 + gx² + gy²)
+    bottom, top = gx2[1:, :], gx2[:-1, :]  # (H−1, W−1): rows r+1 and r of cell (r, c)
+    left, right = gy2[:, :-1], gy2[:, 1:]
+    excess = np.zeros(bottom.shape)
+    for ex in (bottom, top):
+        for ey in (left, right):
+            s = ex + ey
+            # sqrt(1 + s) − 1 written as s / (sqrt(1 + s) + 1): no cancellation
+            excess += s / (np.sqrt(1.0 + s) + 1.0)
+    cells = np.isfinite(excess)
+    n_cells = int(cells.sum())
+    if n_cells == 0:
+        raise InputError(
+            "no grid cell has four valid corners, so Sdr cannot be computed; the valid "
+            "region is too thin or too fragmented."
+        )
+    return _Hybrid(sdq=sdq, sdr=float(0.25 * excess[cells].mean()), n_cells=n_cells)
 
 
 # --------------------------------------------------------------------------- public
@@ -290,7 +336,7 @@ def material_ratio_curve(heightmap: HeightMap, /) -> tuple[np.ndarray, np.ndarra
     """
     z, _ = _centred_heights(heightmap)
     curve = _Curve.from_heights(z)
-    return curve.mr.copy(), curve.height.copy()
+    return curve.mr.copy(), curve.levels.copy()
 
 
 def material_ratio(heightmap: HeightMap, /, c_mm: Any) -> float | np.ndarray:
@@ -418,24 +464,60 @@ def void_volume(heightmap: HeightMap, /, mr: float) -> float:
     return float(np.mean(np.maximum(level - z, 0.0)))
 
 
-def _functional(z: np.ndarray, curve: _Curve) -> tuple[float, float, float, float, float]:
-    """Sk, Spk, Svk, Smr1, Smr2 from the 40 % secant of least slope."""
+@dataclass(frozen=True)
+class _Functional:
+    sk: float
+    spk: float
+    svk: float
+    smr1: float
+    smr2: float
+    upper: float
+    lower: float
+    window_start: float
+
+
+def _functional(z: np.ndarray, curve: _Curve) -> _Functional:
+    """Sk, Spk, Svk, Smr1, Smr2: least-squares line in the 40 % window of least secant slope."""
     grid = np.linspace(0.0, 1.0, _SECANT_STEPS + 1)
     h = curve.smc(grid)
     width = round(_SECANT_WIDTH * _SECANT_STEPS)
     slopes = (h[width:] - h[:-width]) / _SECANT_WIDTH  # ≤ 0: the curve descends
-    start = int(np.argmin(np.abs(slopes)))
-    slope = float(slopes[start])
-    upper = float(h[start] - slope * grid[start])  # the line at mr = 0
+    steep = np.abs(slopes)
+    # the first window of least slope; slopes equal up to rounding count as a tie
+    least = float(steep.min())
+    start = int(np.flatnonzero(steep <= least + 1e-9 * max(float(steep.max()), 1e-300))[0])
+    mr0 = float(grid[start])
+    n = curve.n
+    first = max(int(np.ceil(mr0 * n - 0.5)), 0)  # samples with mr in [mr0, mr0 + 0.4]
+    last = min(int(np.floor((mr0 + _SECANT_WIDTH) * n - 0.5)), n - 1)
+    if last - first < 1:  # fewer than two points in the window: fall back on the secant
+        slope, upper = float(slopes[start]), float(h[start] - slopes[start] * mr0)
+    else:
+        mr = (np.arange(first, last + 1) + 0.5) / n
+        ht = curve.height[first : last + 1]
+        mr_c = mr - mr.mean()
+        # heights relative to the window's first point: a flat window gives exact zeros,
+        # so its line lies exactly on the plateau and Smr counts the plateau whole
+        rel = ht - ht[0]
+        slope = float(np.dot(mr_c, rel) / np.dot(mr_c, mr_c))
+        upper = float(ht[0] + (rel.mean() - slope * mr.mean()))  # the line at mr = 0
     lower = upper + slope  # … and at mr = 1
-    sk = upper - lower
     smr1 = float(curve.smr(upper))
     smr2 = float(curve.smr(lower))
     peak_area = float(np.mean(np.maximum(z - upper, 0.0)))
     valley_area = float(np.mean(np.maximum(lower - z, 0.0)))
-    spk = 2.0 * peak_area / smr1 if smr1 > 0 else 0.0
-    svk = 2.0 * valley_area / (1.0 - smr2) if smr2 < 1 else 0.0
-    return sk, spk, svk, smr1, smr2
+    spk = 2.0 * peak_area / smr1 if smr1 > 0 and peak_area > 0 else 0.0
+    svk = 2.0 * valley_area / (1.0 - smr2) if smr2 < 1 and valley_area > 0 else 0.0
+    return _Functional(
+        sk=upper - lower,
+        spk=spk,
+        svk=svk,
+        smr1=smr1,
+        smr2=smr2,
+        upper=upper,
+        lower=lower,
+        window_start=mr0,
+    )
 
 
 def areal_parameters(
@@ -459,17 +541,17 @@ def areal_parameters(
     Raises
     ------
     InputError
-        No valid pixel; no pixel with a valid neighbour along x and y (Sdq, Sdr); `p_mr`,
-        `q_mr` out of order or outside [0, 1].
+        No valid pixel; no pair of valid neighbours along x or along y, or no cell with
+        four valid corners (Sdq, Sdr); `p_mr`, `q_mr` out of order or outside [0, 1].
 
     Notes
     -----
     Heights relative to the mean of the valid heights; definitions, the gradient
-    stencil and the Sk construction are in the module docstring.
+    stencil, the triangulation and the Sk construction are in the module docstring.
 
     References
     ----------
-    ISO 25178-2:2012; ISO 13565-2:1996.
+    ISO 25178-2:2021 (§4 and Annexes B, D); ISO 13565-2:1996 §4.
 
     Examples
     --------
@@ -485,7 +567,7 @@ def areal_parameters(
     if not p < q:
         raise InputError(f"`p_mr` must be smaller than `q_mr`; got p_mr={p_mr!r}, q_mr={q_mr!r}.")
     z, _ = _centred_heights(heightmap)
-    gx, gy = _gradients(heightmap)
+    hybrid = _hybrid(heightmap)
 
     sq = float(np.sqrt(np.mean(z**2)))
     if sq > 0:
@@ -494,10 +576,9 @@ def areal_parameters(
     else:
         ssk = sku = float("nan")
     sp, sv = float(z.max()), float(-z.min())
-    slope_sq = gx**2 + gy**2
 
     curve = _Curve.from_heights(z)
-    sk, spk, svk, smr1, smr2 = _functional(z, curve)
+    fn = _functional(z, curve)
     level_p, level_q = (float(v) for v in curve.smc(np.array([p, q])))
     vm_p = float(np.mean(np.maximum(z - level_p, 0.0)))
     vm_q = float(np.mean(np.maximum(z - level_q, 0.0)))
@@ -512,14 +593,13 @@ def areal_parameters(
         sz_mm=sp + sv,
         ssk=ssk,
         sku=sku,
-        sdq=float(np.sqrt(np.mean(slope_sq))),
-        # sqrt(1 + s) − 1 written as s / (sqrt(1 + s) + 1): no cancellation at small slopes
-        sdr=float(np.mean(slope_sq / (np.sqrt(1.0 + slope_sq) + 1.0))),
-        sk_mm=sk,
-        spk_mm=spk,
-        svk_mm=svk,
-        smr1=smr1,
-        smr2=smr2,
+        sdq=hybrid.sdq,
+        sdr=hybrid.sdr,
+        sk_mm=fn.sk,
+        spk_mm=fn.spk,
+        svk_mm=fn.svk,
+        smr1=fn.smr1,
+        smr2=fn.smr2,
         vmp_mm3_per_mm2=vm_p,
         vmc_mm3_per_mm2=vm_q - vm_p,
         vvc_mm3_per_mm2=vv_p - vv_q,
@@ -528,5 +608,5 @@ def areal_parameters(
         q_mr=q,
         filter_state=filter_state(heightmap),
         n_pixels=int(z.size),
-        n_gradient_pixels=int(gx.size),
+        n_cells=hybrid.n_cells,
     )
