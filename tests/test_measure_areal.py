@@ -258,7 +258,9 @@ class TestSinusoid:
         # pair of the sine, 2 in 1000 columns), Smr counts it whole: +1/1000
         got = material_ratio(hm, height_at_material_ratio(hm, mr))
         np.testing.assert_allclose(got, mr, atol=1.0001e-3)
-        np.testing.assert_allclose(material_ratio(hm, height_at_material_ratio(hm, 0.0517)), 0.0517)
+        np.testing.assert_allclose(
+            material_ratio(hm, height_at_material_ratio(hm, 0.0517)), 0.0517
+        )
 
     def test_volume_functions(self):
         hm = sinusoid_map()
