@@ -708,27 +708,49 @@ class TestProfileCsv:
 
 class TestMeasureReport:
     def test_report_is_plain_json(self):
-        px = 0.3  # 60 mm field: the 44.7 mm cap leaves the leveling border band free
+        px = 0.3  # 60 mm field: the 44.7 mm cap on a base already at z = 0
         truth = render_truth("sphere-cap", (200, 200), (px, px))
         rep = measure_report(
             HeightMap(truth.height_mm, (px, px)),
             profile=(-15, 0, 15, 0),
             band_width_mm=0.4,
             params=PARAMETER_GROUPS,
+            level=False,  # the base is the reference of the volume: no form removed
         )
         text = json.dumps(rep, allow_nan=False)  # no NaN or numpy types slip through
         assert json.loads(text) == rep
-        assert rep["leveling"]["rms_mm"] == pytest.approx(0.0, abs=1e-12)
+        assert "leveling" not in rep and rep["conditions"]["form"] == "none"
         assert rep["profile"]["n_samples"] == 101 and rep["profile"]["band_width_mm"] == 0.4
         assert rep["profile"]["z_max_mm"] == pytest.approx(10.0, abs=0.01)
         assert rep["iso25178"]["filter_state"] == "unfiltered"
         assert set(rep["iso25178"]) >= {"Sa_mm", "Sq_mm", "Ssk", "Vmp_mm3_per_mm2"}
         assert rep["volume"]["volume_above_mm3"] == pytest.approx(np.pi * 100 * 80 / 3, rel=1e-4)
         assert rep["flatness"]["minimum_zone_mm"] <= rep["flatness"]["least_squares_mm"]
+        symbols = {r["symbol"]: r for r in rep["parameters"]}
+        assert {"Sa", "Sal", "Spd", "Pa", "Psm"} <= set(symbols)
+        assert symbols["Sa"]["unit"] == "µm" and symbols["Sdr"]["unit"] == "%"
+        assert symbols["Sa"]["value"] == pytest.approx(1000 * rep["iso25178"]["Sa_mm"])
+        assert rep["conditions"]["pixel_size_mm"] == [px, px]
+        assert rep["conditions"]["evaluation_area_mm"] == pytest.approx([60.0, 60.0])
+
+    def test_plane_over_the_whole_area_by_default(self):
+        # a centred 10 µm plateau on a fraction f = 1/4 of a tilted map: it is
+        # orthogonal to x and y, so the least-squares plane over the whole area takes
+        # the tilt and the mean only; Sa = 2 h f (1 − f) exactly (closed form)
+        x, y = grid_mm((60, 80), (0.01, 0.01))
+        h = 0.010
+        plateau = (np.abs(x) < 0.2) & (np.abs(y) < 0.15)  # 40 × 30 of 80 × 60 pixels
+        z = 0.02 * x - 0.01 * y + np.where(plateau, h, 0.0)
+        rep = measure_report(HeightMap(z, (0.01, 0.01)), unit="mm")
+        assert rep["conditions"]["form"] == "plane"
+        assert rep["leveling"]["method"] == "least-squares plane, whole area"
+        assert rep["iso25178"]["Sa_mm"] == pytest.approx(2 * h * 0.25 * 0.75, rel=1e-9)
+        sa = next(r for r in rep["parameters"] if r["symbol"] == "Sa")
+        assert sa["unit"] == "mm" and sa["value"] == rep["iso25178"]["Sa_mm"]
 
     def test_errors(self):
         hm = tilted()
-        with pytest.raises(InputError, match="`params` must be one of 'flatness', 'iso25178'"):
+        with pytest.raises(InputError, match="`params` must be one of 'features', 'flatness'"):
             measure_report(hm, params=("iso4287",))
         with pytest.raises(InputError, match="`profile` must be four numbers"):
             measure_report(hm, profile=(0, 0, 1))
@@ -736,3 +758,11 @@ class TestMeasureReport:
             measure_report(hm, band_width_mm=1.0)
         with pytest.raises(InputError, match="no valid pixels"):
             measure_report(all_nan())
+        with pytest.raises(InputError, match="`unit` must be one of 'mm', 'um'"):
+            measure_report(hm, unit="nm")
+        with pytest.raises(InputError, match="the `iso21920` group measures a profile"):
+            measure_report(hm, params=("iso21920",))
+        with pytest.raises(InputError, match="`robust` applies to the L-filter"):
+            measure_report(hm, robust=True)
+        with pytest.raises(InputError, match="`edge_mm` = 100 leaves no pixel"):
+            measure_report(hm, edge_mm=100)

@@ -50,6 +50,8 @@ References
 ISO 16610-21:2011, Geometrical product specifications (GPS) — Filtration —
 Part 21: Linear profile filters: Gaussian filters.
 ISO 16610-61:2015, Part 61: Linear areal filters: Gaussian filters.
+ISO 16610-71:2014, Part 71: Robust areal filters: Gaussian regression filters
+(:func:`robust_gaussian_filter`).
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ __all__ = [
     "gaussian_sigma_mm",
     "gaussian_transmission",
     "l_filter",
+    "robust_gaussian_filter",
     "s_filter",
 ]
 
@@ -149,24 +152,70 @@ def _check_cutoff(cutoff_mm: float, pixel_size_mm: tuple[float, float]) -> float
     return cutoff
 
 
-def _lowpass(z: np.ndarray, cutoff_mm: float, pixel_size_mm: tuple[float, float]) -> np.ndarray:
-    """Normalised-convolution Gaussian low-pass of `z` (float64, NaN invalid)."""
+def _lowpass(
+    z: np.ndarray,
+    cutoff_mm: float,
+    pixel_size_mm: tuple[float, float],
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Normalised-convolution Gaussian low-pass of `z` (float64, NaN invalid).
+
+    `weights` (≥ 0, same shape) multiply the validity: the robust filter's
+    regression weights.
+    """
     dx, dy = pixel_size_mm
     sigma_mm = GAUSSIAN_ALPHA * cutoff_mm / math.sqrt(2.0 * math.pi)
     sigma_px = (sigma_mm / dy, sigma_mm / dx)  # (rows, columns)
     valid = np.isfinite(z)
-    weights = valid.astype(np.float64)
-    filled = np.where(valid, z, 0.0)
+    w = valid.astype(np.float64) if weights is None else np.where(valid, weights, 0.0)
+    filled = np.where(valid, z, 0.0) * w
     options = {"mode": "constant", "cval": 0.0, "truncate": _TRUNCATE_SIGMAS}
     numerator = ndimage.gaussian_filter(filled, sigma_px, **options)
-    denominator = ndimage.gaussian_filter(weights, sigma_px, **options)
+    denominator = ndimage.gaussian_filter(w, sigma_px, **options)
     out = np.full(z.shape, np.nan)
-    # A valid pixel carries its own (positive) kernel weight, so the denominator is > 0.
-    np.divide(numerator, denominator, out=out, where=valid)
+    # A valid pixel carries its own (positive) kernel weight, so the denominator is > 0
+    # unless robust weights vanish over a whole kernel (then the pixel stays NaN).
+    np.divide(numerator, denominator, out=out, where=valid & (denominator > 0))
     return out
 
 
-def _record(meta: Any, kind: str, cutoff_mm: float) -> dict[str, Any]:
+#: Tukey biweight constant of ISO 16610-31/-71: c = 4.4478 · median |r| (≈ 3σ for normal r).
+ROBUST_C = 4.4478
+
+
+def _robust_lowpass(
+    z: np.ndarray,
+    cutoff_mm: float,
+    pixel_size_mm: tuple[float, float],
+    max_iterations: int,
+    tolerance: float,
+) -> tuple[np.ndarray, int]:
+    """Zero-order robust Gaussian regression (ISO 16610-71): biweight reweighting."""
+    low = _lowpass(z, cutoff_mm, pixel_size_mm)
+    valid = np.isfinite(z)
+    spread = float(np.nanstd(z[valid])) if valid.any() else 0.0
+    for iteration in range(1, max_iterations + 1):
+        residual = z - low
+        size = np.abs(residual[valid])
+        scale = ROBUST_C * float(np.median(size))
+        if not scale > 0:
+            # more than half the pixels lie exactly on the mean surface (a synthetic
+            # flat): scale by the mean residual instead, which is 0 only for an exact fit
+            scale = ROBUST_C * float(size.mean())
+            if not scale > 0:
+                return low, iteration - 1
+        u = residual / scale
+        weights = np.where(np.abs(u) < 1.0, (1.0 - u**2) ** 2, 0.0)
+        new = _lowpass(z, cutoff_mm, pixel_size_mm, weights)
+        new = np.where(valid & ~np.isfinite(new), low, new)  # no weight left: keep the last
+        change = float(np.nanmax(np.abs(new - low))) if valid.any() else 0.0
+        low = new
+        if change <= tolerance * max(spread, np.finfo(np.float64).tiny):
+            return low, iteration
+    return low, max_iterations
+
+
+def _record(meta: Any, kind: str, cutoff_mm: float, standard: str = "gaussian") -> dict[str, Any]:
     """The ``meta["filter"]`` record after applying a filter of `kind` at `cutoff_mm`."""
     old = meta.get("filter") or {}
     s_mm, l_mm = old.get("S_mm"), old.get("L_mm")
@@ -181,11 +230,15 @@ def _record(meta: Any, kind: str, cutoff_mm: float) -> dict[str, Any]:
                 "with the cut-off you want."
             )
         l_mm = cutoff_mm
-    return {
-        "S_mm": s_mm,
-        "L_mm": l_mm,
-        "standard": "ISO 16610-61 Gaussian (normalised convolution at NaN and edges)",
+    names = {
+        "gaussian": "ISO 16610-61 Gaussian (normalised convolution at NaN and edges)",
+        "robust": "ISO 16610-71 robust Gaussian regression, zero order (Tukey biweight)",
     }
+    previous = old.get("standard")
+    text = names[standard]
+    if previous and previous != text:
+        text = f"{previous}; {text}"
+    return {"S_mm": s_mm, "L_mm": l_mm, "standard": text}
 
 
 def gaussian_filter(
@@ -247,6 +300,99 @@ def gaussian_filter(
     out = low if kind == "lowpass" else z.astype(np.float64) - low
     record = _record(heightmap.meta, kind, cutoff)
     return heightmap.with_z(out.astype(z.dtype, copy=False), filter=record)
+
+
+def robust_gaussian_filter(
+    heightmap: HeightMap,
+    /,
+    cutoff_mm: float,
+    *,
+    kind: str = "highpass",
+    max_iterations: int = 30,
+    tolerance: float = 1e-6,
+) -> HeightMap:
+    """ISO 16610-71 robust Gaussian regression filter (zero order), cut-off `cutoff_mm`.
+
+    The mean surface is the Gaussian-weighted local mean of ISO 16610-61 in which
+    each pixel's weight is multiplied by Tukey's biweight of its residual,
+    ``δ = (1 − (r/c)²)²`` for ``|r| < c`` and 0 beyond, ``c = 4.4478 · median |r|``;
+    the weights and the mean surface are iterated from the linear filter until the
+    mean surface changes by less than ``tolerance · std(z)``. Deep scratches, pores
+    and spikes then neither pull the mean surface nor show up as ghost waviness
+    around them, which the linear filter does.
+
+    Parameters
+    ----------
+    heightmap : HeightMap
+        The surface; NaN pixels carry no weight and stay NaN.
+    cutoff_mm : float
+        Cut-off wavelength in mm, at least 2 pixels.
+    kind : {"highpass", "lowpass"}
+        ``"highpass"`` (default): the surface minus the robust mean surface (an
+        L-filter, recorded as ``L``); ``"lowpass"``: the robust mean surface (``S``).
+    max_iterations : int
+        Reweighting passes at most (≥ 1).
+    tolerance : float
+        Convergence, relative to the standard deviation of the heights.
+
+    Returns
+    -------
+    HeightMap
+        Same grid and dtype; ``meta["filter"]`` as :func:`gaussian_filter`, its
+        ``standard`` naming ISO 16610-71, and ``meta["robust_iterations"]``.
+
+    Raises
+    ------
+    InputError
+        As :func:`gaussian_filter`; `max_iterations` < 1; a robust low-pass on a map
+        that is already S-filtered (robust filters do not compose into one).
+
+    Notes
+    -----
+    Zero-order regression (a weighted local mean): on a tilted or curved form it
+    has the same end effects as the linear filter, so remove the form first. The
+    constant 4.4478 makes c ≈ 3 standard deviations for normally distributed
+    residuals (ISO 16610-31 §4).
+
+    References
+    ----------
+    ISO 16610-71:2014, Filtration — Part 71: Robust areal filters: Gaussian regression
+    filters. ISO 16610-31:2016 (the profile form). S. Brinkmann, H. Bodschwinna,
+    H.-W. Lemke, "Accessing roughness in three-dimensions using Gaussian regression
+    filtering", Int. J. Mach. Tools Manuf. 41 (2001) 2153–2161,
+    doi:10.1016/S0890-6955(01)00082-6.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.zeros((40, 200)); z[:, 100] = -1.0  # a deep scratch on a flat surface
+    >>> lin = gaussian_filter(HeightMap(z, (0.01, 0.01)), 0.25, kind="highpass")
+    >>> rob = robust_gaussian_filter(HeightMap(z, (0.01, 0.01)), 0.25)
+    >>> round(float(lin.z_mm[20, 90]), 3), float(rob.z_mm[20, 90]), float(rob.z_mm[20, 100])
+    (0.009, 0.0, -1.0)
+    """
+    check_choice(kind, _KINDS, "kind")
+    cutoff = _check_cutoff(cutoff_mm, heightmap.pixel_size_mm)
+    if (
+        isinstance(max_iterations, bool)
+        or not isinstance(max_iterations, int)
+        or max_iterations < 1
+    ):
+        raise InputError(f"`max_iterations` must be an integer >= 1; got {max_iterations!r}.")
+    tol = check_positive(tolerance, "tolerance")
+    check_any_valid(heightmap.mask, "the height map", "nothing to filter")
+    if kind == "lowpass" and (heightmap.meta.get("filter") or {}).get("S_mm") is not None:
+        raise InputError(
+            "the height map is already S-filtered; a robust low-pass does not compose with "
+            "another filter into one. Apply it to the unfiltered map."
+        )
+    z = heightmap.z_mm.astype(np.float64)
+    low, iterations = _robust_lowpass(z, cutoff, heightmap.pixel_size_mm, max_iterations, tol)
+    out = low if kind == "lowpass" else z - low
+    record = _record(heightmap.meta, kind, cutoff, standard="robust")
+    return heightmap.with_z(
+        out.astype(heightmap.z_mm.dtype, copy=False), filter=record, robust_iterations=iterations
+    )
 
 
 def s_filter(heightmap: HeightMap, /, cutoff_mm: float) -> HeightMap:
