@@ -69,6 +69,7 @@ material ratio curve.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -224,6 +225,23 @@ class _Curve:
     @property
     def n(self) -> int:
         return int(self.height.size)
+
+    @cached_property
+    def _prefix(self) -> np.ndarray:
+        """Running sums of the descending heights, with a leading 0."""
+        return np.concatenate([[0.0], np.cumsum(self.height)])
+
+    def excess_above(self, level: float) -> float:
+        """``mean(max(z − level, 0))`` from the running sums (no pass over z)."""
+        k = int(self.n - np.searchsorted(self.height[::-1], level, side="right"))
+        return float((self._prefix[k] - k * level) / self.n)
+
+    def excess_below(self, level: float) -> float:
+        """``mean(max(level − z, 0))`` from the running sums."""
+        k = int(self.n - np.searchsorted(self.height[::-1], level, side="left"))
+        below = self.n - k  # heights strictly below the level
+        total = float(self._prefix[-1])
+        return float((below * level - (total - self._prefix[k])) / self.n)
 
     def smc(self, mr: float | np.ndarray) -> np.ndarray:
         """Height at material ratio `mr` (linear between the levels' mid-ranks)."""
@@ -504,8 +522,8 @@ def _functional(z: np.ndarray, curve: _Curve) -> _Functional:
     lower = upper + slope  # … and at mr = 1
     smr1 = float(curve.smr(upper))
     smr2 = float(curve.smr(lower))
-    peak_area = float(np.mean(np.maximum(z - upper, 0.0)))
-    valley_area = float(np.mean(np.maximum(lower - z, 0.0)))
+    peak_area = curve.excess_above(upper)
+    valley_area = curve.excess_below(lower)
     spk = 2.0 * peak_area / smr1 if smr1 > 0 and peak_area > 0 else 0.0
     svk = 2.0 * valley_area / (1.0 - smr2) if smr2 < 1 and valley_area > 0 else 0.0
     return _Functional(
@@ -569,10 +587,11 @@ def areal_parameters(
     z, _ = _centred_heights(heightmap)
     hybrid = _hybrid(heightmap)
 
-    sq = float(np.sqrt(np.mean(z**2)))
+    z2 = z * z
+    sq = float(np.sqrt(np.mean(z2)))
     if sq > 0:
-        ssk = float(np.mean(z**3) / sq**3)
-        sku = float(np.mean(z**4) / sq**4)
+        ssk = float(np.dot(z2, z) / z.size / sq**3)
+        sku = float(np.dot(z2, z2) / z.size / sq**4)
     else:
         ssk = sku = float("nan")
     sp, sv = float(z.max()), float(-z.min())
@@ -580,13 +599,11 @@ def areal_parameters(
     curve = _Curve.from_heights(z)
     fn = _functional(z, curve)
     level_p, level_q = (float(v) for v in curve.smc(np.array([p, q])))
-    vm_p = float(np.mean(np.maximum(z - level_p, 0.0)))
-    vm_q = float(np.mean(np.maximum(z - level_q, 0.0)))
-    vv_p = float(np.mean(np.maximum(level_p - z, 0.0)))
-    vv_q = float(np.mean(np.maximum(level_q - z, 0.0)))
+    vm_p, vm_q = curve.excess_above(level_p), curve.excess_above(level_q)
+    vv_p, vv_q = curve.excess_below(level_p), curve.excess_below(level_q)
 
     return ArealParameters(
-        sa_mm=float(np.mean(np.abs(z))),
+        sa_mm=curve.excess_above(0.0) + curve.excess_below(0.0),
         sq_mm=sq,
         sp_mm=sp,
         sv_mm=sv,

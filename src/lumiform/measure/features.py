@@ -63,8 +63,6 @@ from lumiform.types import HeightMap
 __all__ = ["FeatureParameters", "Segmentation", "feature_parameters", "segment_motifs"]
 
 _EIGHT = np.ones((3, 3), dtype=bool)
-# (row, col) offsets covering each 8-neighbour pair once
-_HALF_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
 @dataclass(frozen=True)
@@ -155,64 +153,110 @@ class FeatureParameters:
 # --------------------------------------------------------------------------- kernels
 
 
-def _basins(h: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, int]:
-    """Steepest-descent catchment basins of `h` (invalid pixels: label −1)."""
+@njit(cache=True, nogil=True)
+def _descent(h: np.ndarray, valid: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Flat index of each pixel's lowest strictly lower valid 8-neighbour (itself if none)."""
     H, W = h.shape
-    work = np.where(valid, h, np.inf)
-    padded = np.pad(work, 1, constant_values=np.inf)
-    index = np.pad(np.arange(H * W).reshape(H, W), 1, constant_values=-1)
-    lowest = work.copy()
-    target = np.arange(H * W).reshape(H, W)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if dr == 0 and dc == 0:
+    target = np.empty(H * W, dtype=np.int64)
+    for r in range(H):
+        for c in range(W):
+            i = r * W + c
+            target[i] = i
+            if not valid[r, c]:
                 continue
-            neighbour = padded[1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W]
-            lower = neighbour < lowest
-            lowest = np.where(lower, neighbour, lowest)
-            target = np.where(lower, index[1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W], target)
-    sink = valid & (lowest >= work)
-    seeds, n = ndimage.label(sink, structure=_EIGHT)
-    pointer = np.where(sink, np.arange(H * W).reshape(H, W), target).ravel()
-    for _ in range(64):  # pointer doubling: path lengths up to 2⁶⁴
-        jumped = pointer[pointer]
-        if np.array_equal(jumped, pointer):
-            break
-        pointer = jumped
-    labels = seeds.ravel()[pointer].reshape(H, W) - 1
-    return np.where(valid, labels, -1), int(n)
+            best = h[r, c]
+            for dr in (-1, 0, 1):
+                rr = r + dr
+                if rr < 0 or rr >= H:
+                    continue
+                for dc in (-1, 0, 1):
+                    cc = c + dc
+                    if cc < 0 or cc >= W or (dr == 0 and dc == 0) or not valid[rr, cc]:
+                        continue
+                    if h[rr, cc] < best:
+                        best = h[rr, cc]
+                        target[i] = rr * W + cc
+    return target
 
 
-def _saddles(
-    labels: np.ndarray, h: np.ndarray, n: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unique adjacent basin pairs ``(a < b)`` and their saddle heights, ascending."""
+@njit(cache=True, nogil=True)
+def _follow(target: np.ndarray, seed: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Seed label at the end of each pixel's descent path (paths memoised)."""
+    n = target.size
+    out = seed.copy()
+    path = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        if out[i] != 0 or target[i] == i:
+            continue
+        k = 0
+        j = i
+        while out[j] == 0 and target[j] != j:
+            path[k] = j
+            k += 1
+            j = target[j]
+        label = out[j]
+        for m in range(k):
+            out[path[m]] = label
+    return out
+
+
+def _basins(h: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Steepest-descent catchment basins of `h` (invalid pixels: label −1).
+
+    Returns the labels (0…n−1), a flat index of one sink pixel per basin, and n.
+    """
+    target = _descent(h, valid)
+    flat = np.arange(h.size)
+    sink = valid.ravel() & (target == flat)
+    seeds, n = ndimage.label(sink.reshape(h.shape), structure=_EIGHT)
+    labels = _follow(target, seeds.ravel().astype(np.int64)).reshape(h.shape) - 1
+    labels = np.where(valid, labels, -1)
+    first_sink = np.full(n, -1, dtype=np.int64)
+    seed_flat = seeds.ravel()
+    where = np.flatnonzero(seed_flat)
+    first_sink[seed_flat[where[::-1]] - 1] = where[::-1]  # the first pixel of each seed
+    return labels, first_sink, int(n)
+
+
+@njit(cache=True, nogil=True)
+def _boundary_pairs(
+    labels: np.ndarray, h: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Every 8-neighbour pixel pair across a basin boundary: labels and max height."""
     H, W = labels.shape
-    keys, heights = [], []
-    for dr, dc in _HALF_NEIGHBOURS:
-        r0, r1 = 0, H - dr
-        c0, c1 = max(0, -dc), W - max(0, dc)
-        la = labels[r0:r1, c0:c1]
-        lb = labels[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-        cross = (la != lb) & (la >= 0) & (lb >= 0)
-        a, b = la[cross].astype(np.int64), lb[cross].astype(np.int64)
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        keys.append(lo * n + hi)
-        heights.append(
-            np.maximum(h[r0:r1, c0:c1][cross], h[r0 + dr : r1 + dr, c0 + dc : c1 + dc][cross])
-        )
-    key = np.concatenate(keys)
-    height = np.concatenate(heights)
-    if key.size == 0:
-        empty = np.empty(0, dtype=np.int64)
-        return empty, empty, np.empty(0)
-    order = np.lexsort((height, key))  # by pair, lowest crossing first
-    key, height = key[order], height[order]
-    first = np.ones(key.size, dtype=bool)
-    first[1:] = key[1:] != key[:-1]
-    key, height = key[first], height[first]
-    order = np.argsort(height, kind="stable")
-    return key[order] // n, key[order] % n, height[order]
+    cap = 4 * H * W
+    a = np.empty(cap, dtype=np.int64)
+    b = np.empty(cap, dtype=np.int64)
+    s = np.empty(cap, dtype=np.float64)
+    k = 0
+    for r in range(H):
+        for c in range(W):
+            la = labels[r, c]
+            if la < 0:
+                continue
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                rr, cc = r + dr, c + dc
+                if rr >= H or cc < 0 or cc >= W:
+                    continue
+                lb = labels[rr, cc]
+                if lb < 0 or lb == la:
+                    continue
+                a[k] = la
+                b[k] = lb
+                s[k] = max(h[r, c], h[rr, cc])
+                k += 1
+    return a[:k], b[:k], s[:k]
+
+
+def _saddles(labels: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Boundary pixel pairs sorted by their crossing height (the lowest is the saddle).
+
+    The merge tree below meets each pair of basins first at its lowest crossing, so
+    the pairs need not be reduced to one per basin pair.
+    """
+    a, b, s = _boundary_pairs(labels, h)
+    order = np.argsort(s, kind="stable")
+    return a[order], b[order], s[order]
 
 
 @njit(cache=True, nogil=True)
@@ -289,18 +333,15 @@ def _segment(
     sz = float(np.nanmax(zc) - np.nanmin(zc))
     threshold = pct / 100.0 * sz
     h = zc if kind == "dales" else -zc
-    basin, n = _basins(h, valid)
-    a, b, s = _saddles(basin, h, n)
-    pit = ndimage.minimum(np.where(valid, h, np.inf), basin + 1, index=np.arange(1, n + 1))
-    root = _wolf_prune(a, b, s, np.asarray(pit, dtype=np.float64), threshold)
+    basin, sink_px, _ = _basins(h, valid)
+    a, b, s = _saddles(basin, h)
+    pit = h.ravel()[sink_px]  # every pixel of a sink is at the basin's lowest height
+    root = _wolf_prune(a, b, s, np.ascontiguousarray(pit, dtype=np.float64), threshold)
     roots, motif_of_basin = np.unique(root, return_inverse=True)
     labels = np.where(valid, motif_of_basin[np.maximum(basin, 0)], -1)
     m = roots.size
-    lab1 = labels + 1
-    index = np.arange(1, m + 1)
-    extremum_px = np.array(
-        ndimage.minimum_position(np.where(valid, h, np.inf), lab1, index=index), dtype=np.intp
-    ).reshape(-1, 2)
+    # a motif's extremum is the sink of its root basin (the deepest of the merged ones)
+    extremum_px = np.stack(np.unravel_index(sink_px[roots], h.shape), axis=1).astype(np.intp)
     extremum = zc[extremum_px[:, 0], extremum_px[:, 1]] if m else np.empty(0)
     counts = np.bincount(labels[valid], minlength=m)
     # a motif touching the map edge or an invalid pixel is open (incomplete)

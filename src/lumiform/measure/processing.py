@@ -121,6 +121,22 @@ def _interpolate(z: np.ndarray, rows: np.ndarray, cols: np.ndarray, order: int =
     return out.reshape(np.shape(rows))
 
 
+def _least_squares(A: np.ndarray, b: np.ndarray, *, normal: bool) -> tuple[np.ndarray, int]:
+    """Least-squares solution and its rank.
+
+    By normal equations when `normal` (fast; for the few columns of a low-degree
+    polynomial in scaled coordinates, whose Gram matrix is well conditioned), else
+    by SVD.
+    """
+    if normal:
+        gram = A.T @ A
+        rank = int(np.linalg.matrix_rank(gram, tol=1e-10 * float(np.abs(gram).max())))
+        if rank == A.shape[1]:
+            return np.linalg.solve(gram, A.T @ b), rank
+    coeffs, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
+    return coeffs, int(rank)
+
+
 def _poly_exponents(degree: int) -> tuple[tuple[int, int], ...]:
     return tuple((i, total - i) for total in range(degree + 1) for i in range(total, -1, -1))
 
@@ -305,7 +321,7 @@ def level_polynomial(
     xi, eta = x[use] / scale, y[use] / scale
     A = np.stack([xi**i * eta**j for i, j in exponents], axis=1)
     z_use = hm.z_mm[use].astype(np.float64)
-    coeffs, _, rank, _ = np.linalg.lstsq(A, z_use, rcond=None)
+    coeffs, rank = _least_squares(A, z_use, normal=degree <= 3)
     if rank < n_terms:
         raise InputError(
             f"the reference region's pixels do not determine a degree-{degree} polynomial "

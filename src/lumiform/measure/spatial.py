@@ -15,7 +15,7 @@ the map in each direction (overlap ≥ 25 %); beyond that the estimator rests on
 few pairs to be trusted.
 
 * **Sal**, the autocorrelation length: along rays from the origin every 0.5°
-  (ACF values bilinear between lags, radial step a quarter of the smaller pixel),
+  (ACF values bilinear between lags, radial step half the smaller pixel),
   the distance at which the ACF first falls to ``s`` (default 0.2, ISO 25178-3),
   linearly interpolated between the samples; ``Sal`` is the smallest.
 * **Str**, the texture aspect ratio: ``Sal`` over the largest such distance; NaN
@@ -135,13 +135,15 @@ def autocorrelation(heightmap: HeightMap, /) -> np.ndarray:
     """
     zc, valid = _centred(heightmap)
     H, W = zc.shape
-    shape = (fft.next_fast_len(2 * H - 1, real=True), fft.next_fast_len(2 * W - 1, real=True))
+    hr, hc = H // 2, W // 2
+    # zero padding by the largest lag evaluated (half the map) keeps every evaluated
+    # lag free of wrap-around: a linear, not a circular, correlation
+    shape = (fft.next_fast_len(H + hr, real=True), fft.next_fast_len(W + hc, real=True))
     spectrum = fft.rfft2(zc, shape, workers=-1)
     power = spectrum.real**2 + spectrum.imag**2
     del spectrum
     sums = fft.irfft2(power, shape, workers=-1)
     del power
-    hr, hc = H // 2, W // 2
     rows = np.r_[shape[0] - hr : shape[0], 0 : hr + 1]
     cols = np.r_[shape[1] - hc : shape[1], 0 : hc + 1]
     window = sums[np.ix_(rows, cols)]
@@ -173,7 +175,7 @@ def _decay_lengths(
     dx, dy = pixel_size_mm
     hr, hc = acf.shape[0] // 2, acf.shape[1] // 2
     theta = np.deg2rad(np.arange(0.0, 180.0, _RAY_STEP_DEG))
-    step_mm = 0.25 * min(dx, dy)
+    step_mm = 0.5 * min(dx, dy)
     # the longest ray inside the lag window, for the steepest direction
     reach_mm = math.hypot(hc * dx, hr * dy)
     radius = np.arange(0.0, reach_mm + step_mm, step_mm)
