@@ -1,6 +1,18 @@
-"""Validation table: ISO 25178-2 parameters and ISO 16610 Gaussian filters vs closed form.
+"""Metrology benchmark: accuracy vs closed form and surfalize, speed and memory.
 
-Run with ``.venv/bin/python benchmarks/metrology.py``. Each areal parameter is computed
+Run with ``.venv/bin/python benchmarks/metrology.py`` (``--speed`` for the speed and
+memory table only). Three tables:
+
+1. speed and peak memory of the full ISO 25178-2 set (F-operator plane, height,
+   hybrid, functional, volume, Sal/Str/Std, feature parameters) on a 1296 × 966 map,
+   lumiform next to surfalize on the same map, each in its own process (median of 3
+   runs; peak memory = the process's peak RSS above its level after imports and a
+   warm-up on a small map, so compiled kernels are not timed);
+2. lumiform vs surfalize vs closed form on sinusoidal, stepped, pitted and random
+   surfaces;
+3. the validation table below.
+
+Each areal parameter is computed
 by lumiform on analytic surfaces and printed next to its closed-form value (or an
 independent numerical quadrature, noted in the row); the Gaussian filter's measured
 transmission is printed next to exp(−π (α λc / λ)²). Nothing is stored.
@@ -335,7 +347,222 @@ def seed_table() -> Table:
     return table
 
 
+# ------------------------------------------------------------------ speed and memory
+SPEED_SHAPE = (966, 1296)  # rows, columns
+SPEED_PX_MM = 0.002
+SPEED_TARGET_S, SPEED_TARGET_MB = 1.0, 300.0
+
+
+def speed_map() -> np.ndarray:
+    """Seeded random texture (Gaussian-correlated, σ = 3 px, Sq 0.5 µm) on a tilt, in mm."""
+    rng = np.random.default_rng(2025)
+    z = ndimage.gaussian_filter(rng.standard_normal(SPEED_SHAPE), 3.0)
+    rows, cols = np.mgrid[: SPEED_SHAPE[0], : SPEED_SHAPE[1]] * SPEED_PX_MM
+    return 0.0005 * z / z.std() + 0.002 * cols - 0.001 * rows
+
+
+def _ours_once(z: np.ndarray) -> dict[str, float]:
+    import time
+
+    from lumiform.measure import (
+        areal_parameters,
+        feature_parameters,
+        scale_limited,
+        spatial_parameters,
+    )
+
+    hm = HeightMap(z, (SPEED_PX_MM, SPEED_PX_MM))
+    t0 = time.perf_counter()
+    sl, _ = scale_limited(hm, form="plane")
+    t1 = time.perf_counter()
+    areal_parameters(sl)
+    t2 = time.perf_counter()
+    spatial_parameters(sl)
+    t3 = time.perf_counter()
+    feature_parameters(sl)
+    t4 = time.perf_counter()
+    return {"form": t1 - t0, "areal": t2 - t1, "spatial": t3 - t2, "features": t4 - t3}
+
+
+def _surfalize_once(z: np.ndarray) -> dict[str, float]:
+    import time
+    import warnings
+
+    from surfalize import Surface
+
+    t0 = time.perf_counter()
+    surf = Surface(z * 1000.0, SPEED_PX_MM * 1000.0, SPEED_PX_MM * 1000.0).level()
+    t1 = time.perf_counter()
+    for name in ("Sa", "Sq", "Sp", "Sv", "Sz", "Ssk", "Sku", "Sdq", "Sdr", "Sk", "Spk", "Svk"):
+        getattr(surf, name)()
+    for name in ("Smr1", "Smr2", "Vmp", "Vmc", "Vvc", "Vvv"):
+        getattr(surf, name)()
+    t2 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        surf.Sal()
+        surf.Str()
+        surf.Std()
+    t3 = time.perf_counter()
+    for name in ("Spd", "Spc", "S5p", "S5v", "S10z"):
+        getattr(surf, name)()
+    t4 = time.perf_counter()
+    return {"form": t1 - t0, "areal": t2 - t1, "spatial": t3 - t2, "features": t4 - t3}
+
+
+def speed_worker(which: str) -> dict[str, float]:
+    """Run in a fresh process: warm up, then time 3 runs and read the peak RSS."""
+    import resource
+
+    run = _ours_once if which == "lumiform" else _surfalize_once
+    z = speed_map()
+    run(z[:64, :64])  # imports, compiled kernels, caches
+    base_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    runs = [run(z) for _ in range(3)]
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+    med["total"] = float(np.median([sum(r.values()) for r in runs]))
+    med["peak_mb"] = (peak_kb - base_kb) / 1024.0
+    return med
+
+
+def speed_table() -> Table:
+    import json
+    import subprocess
+    import sys
+
+    results = {}
+    for which in ("lumiform", "surfalize"):
+        out = subprocess.run(
+            [sys.executable, __file__, "--worker", which],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        results[which] = json.loads(out.stdout.strip().splitlines()[-1])
+    shape = f"{SPEED_SHAPE[1]} × {SPEED_SHAPE[0]}"
+    table = Table(title=f"full ISO 25178-2 set on a {shape} map (median of 3, seconds)")
+    for column in ("stage", "lumiform", "surfalize", "target"):
+        table.add_column(column, justify="left" if column == "stage" else "right")
+    labels = {
+        "form": "F-operator (LS plane)",
+        "areal": "height, hybrid, functional, volume",
+        "spatial": "Sal, Str, Std",
+        "features": "Spd, Spc, S5p, S5v, S10z (+ Sha, Sda)",
+        "total": "total",
+    }
+    for key, label in labels.items():
+        target = f"< {SPEED_TARGET_S:g} s" if key == "total" else ""
+        table.add_row(
+            label, f"{results['lumiform'][key]:.3f}", f"{results['surfalize'][key]:.3f}", target
+        )
+    table.add_row(
+        "peak memory above baseline (MB)",
+        f"{results['lumiform']['peak_mb']:.0f}",
+        f"{results['surfalize']['peak_mb']:.0f}",
+        f"< {SPEED_TARGET_MB:g} MB",
+    )
+    return table
+
+
+# ------------------------------------------------------------------ vs surfalize
+def comparison_table() -> Table:
+    """lumiform vs surfalize vs closed form on four surfaces (µm, %)."""
+    from surfalize import Surface
+
+    from lumiform.measure import feature_parameters, spatial_parameters
+
+    d = 0.5  # µm
+    table = Table(title="lumiform vs surfalize vs closed form (µm, %, 1/µm)")
+    for column in ("surface", "parameter", "lumiform", "surfalize", "Δ %", "closed form"):
+        table.add_column(column, justify="left" if column in ("surface", "parameter") else "right")
+    rng = np.random.default_rng(7)
+    h, w = 240, 320
+    x = np.arange(w) * d
+    a_um, lam_um = 1.5, 40.0  # 8 whole periods
+    surfaces = {
+        "sinusoid": np.tile(a_um * np.sin(2 * np.pi * x / lam_um), (h, 1)),
+        "step 5 µm": np.where(np.arange(w)[None, :] >= w // 2, 5.0, 0.0) * np.ones((h, 1)),
+        "random": 2.0 * ndimage.gaussian_filter(rng.standard_normal((h, w)), 3, mode="wrap"),
+    }
+    pitted = np.zeros((h, w))
+    holes = rng.random((h, w)) < 0.109
+    pitted[holes] = -3.0 * rng.random(int(holes.sum()))
+    surfaces["plateau + pits"] = pitted
+    k = 2 * math.pi / lam_um
+    closed = {
+        "sinusoid": {
+            "Sa": 2 * a_um / math.pi,
+            "Sq": a_um / math.sqrt(2),
+            "Sdq": a_um * k / math.sqrt(2),
+            "Sk": -12 * a_um * _ls_cov(0.4) / 0.4**3,
+            "Sal": lam_um * math.acos(0.2) / (2 * math.pi),
+        },
+        "step 5 µm": {
+            "Sa": 2.5,
+            "Sdq": (5.0 / d) / math.sqrt(w - 1),
+            "Sdr": 100 * (math.sqrt(1 + (5.0 / d) ** 2) - 1) / (w - 1),
+        },
+        "plateau + pits": {"Smr1": 100 * (1 - holes.mean()), "Smr2": 100 * (1 - holes.mean())},
+    }
+    for name, z in surfaces.items():
+        surf = Surface(z, d, d)
+        hm = HeightMap(z * 1e-3, (d * 1e-3, d * 1e-3))
+        par = areal_parameters(hm)
+        ours = {
+            "Sa": par.sa_mm * 1e3,
+            "Sq": par.sq_mm * 1e3,
+            "Sdq": par.sdq,
+            "Sdr": 100 * par.sdr,
+            "Sk": par.sk_mm * 1e3,
+            "Spk": par.spk_mm * 1e3,
+            "Smr1": 100 * par.smr1,
+            "Smr2": 100 * par.smr2,
+            "Vvc": par.vvc_mm3_per_mm2 * 1e3,
+        }
+        theirs = {key: getattr(surf, key)() for key in ours}
+        if name in ("sinusoid", "random"):
+            import warnings
+
+            sp = spatial_parameters(hm)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ours["Sal"], theirs["Sal"] = sp.sal_mm * 1e3, surf.Sal()
+        if name == "random":
+            sp = spatial_parameters(hm)
+            ours["Str"], theirs["Str"] = sp.str_, surf.Str()
+            ft = feature_parameters(hm, exclude_edge=True)
+            ours["Spc"], theirs["Spc"] = ft.spc_per_mm * 1e-3, surf.Spc()
+            ours["S10z"], theirs["S10z"] = ft.s10z_mm * 1e3, surf.S10z()
+        for key, value in ours.items():
+            other = float(theirs[key])
+            delta = "—" if other == 0 else f"{100 * (value - other) / abs(other):+.3f}"
+            truth = closed.get(name, {}).get(key)
+            table.add_row(
+                name,
+                key,
+                f"{value:.6g}",
+                f"{other:.6g}",
+                delta,
+                "—" if truth is None else f"{truth:.6g}",
+            )
+    return table
+
+
+def _ls_cov(w: float) -> float:
+    """∫₀^w (m − w/2) cos(π m) dm: the least-squares slope's moment (Sk closed form)."""
+    return (math.sin(math.pi * w) * w / 2) / math.pi + (math.cos(math.pi * w) - 1) / math.pi**2
+
+
 def main() -> None:
+    import sys
+
+    console = Console(width=140)
+    console.print(speed_table())
+    print("Speed: lumiform and surfalize each in a fresh process; loaded machines run slower.")
+    if "--speed" in sys.argv:
+        return
+    console.print(comparison_table())
     table = Table(title="lumiform metrology validation: ISO 25178-2 parameters, ISO 16610 filters")
     table.add_column("parameter")
     table.add_column("surface")
@@ -351,4 +578,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import json
+    import sys
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        print(json.dumps(speed_worker(sys.argv[2])))
+    else:
+        main()

@@ -8,7 +8,7 @@ Dales are the catchment basins of ``z``, hills those of ``−z``. Every valid pi
 drains to its lowest valid 8-neighbour if that is strictly lower; a pixel without
 one is a sink, and 8-connected sinks (equal heights) form one local minimum. Each
 pixel belongs to the minimum its steepest-descent path ends in (paths followed by
-pointer doubling). The **saddle** between two adjacent basins is the lowest
+memoised paths). The **saddle** between two adjacent basins is the lowest
 ``max(z_p, z_q)`` over their 8-neighbour pixel pairs ``p, q`` across the boundary.
 
 Wolf pruning (ISO 25178-2:2021 §5.4, Table 2; default 5 % of Sz)
@@ -53,7 +53,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.typed import Dict
 from scipy import ndimage
 
 from lumiform._checks import check_any_valid, check_positive
@@ -220,15 +221,11 @@ def _basins(h: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray, i
 
 @njit(cache=True, nogil=True)
 def _boundary_pairs(
-    labels: np.ndarray, h: np.ndarray
+    labels: np.ndarray, h: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
-    """Every 8-neighbour pixel pair across a basin boundary: labels and max height."""
+    """Adjacent basin pairs ``a < b`` and their saddle: the lowest ``max(h_p, h_q)``."""
     H, W = labels.shape
-    cap = 4 * H * W
-    a = np.empty(cap, dtype=np.int64)
-    b = np.empty(cap, dtype=np.int64)
-    s = np.empty(cap, dtype=np.float64)
-    k = 0
+    lowest = Dict.empty(key_type=types.int64, value_type=types.float64)
     for r in range(H):
         for c in range(W):
             la = labels[r, c]
@@ -241,21 +238,32 @@ def _boundary_pairs(
                 lb = labels[rr, cc]
                 if lb < 0 or lb == la:
                     continue
-                a[k] = la
-                b[k] = lb
-                s[k] = max(h[r, c], h[rr, cc])
-                k += 1
-    return a[:k], b[:k], s[:k]
+                key = min(la, lb) * n + max(la, lb)
+                height = max(h[r, c], h[rr, cc])
+                if key in lowest:
+                    if height < lowest[key]:
+                        lowest[key] = height
+                else:
+                    lowest[key] = height
+    m = len(lowest)
+    a = np.empty(m, dtype=np.int64)
+    b = np.empty(m, dtype=np.int64)
+    s = np.empty(m, dtype=np.float64)
+    k = 0
+    for key, height in lowest.items():
+        a[k] = key // n
+        b[k] = key % n
+        s[k] = height
+        k += 1
+    return a, b, s
 
 
-def _saddles(labels: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Boundary pixel pairs sorted by their crossing height (the lowest is the saddle).
-
-    The merge tree below meets each pair of basins first at its lowest crossing, so
-    the pairs need not be reduced to one per basin pair.
-    """
-    a, b, s = _boundary_pairs(labels, h)
-    order = np.argsort(s, kind="stable")
+def _saddles(
+    labels: np.ndarray, h: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Adjacent basin pairs and their saddle heights, ascending."""
+    a, b, s = _boundary_pairs(labels, h, n)
+    order = np.lexsort((b, a, s))  # ties in height in a fixed order
     return a[order], b[order], s[order]
 
 
@@ -333,8 +341,8 @@ def _segment(
     sz = float(np.nanmax(zc) - np.nanmin(zc))
     threshold = pct / 100.0 * sz
     h = zc if kind == "dales" else -zc
-    basin, sink_px, _ = _basins(h, valid)
-    a, b, s = _saddles(basin, h)
+    basin, sink_px, n = _basins(h, valid)
+    a, b, s = _saddles(basin, h, n)
     pit = h.ravel()[sink_px]  # every pixel of a sink is at the basin's lowest height
     root = _wolf_prune(a, b, s, np.ascontiguousarray(pit, dtype=np.float64), threshold)
     roots, motif_of_basin = np.unique(root, return_inverse=True)
@@ -345,9 +353,12 @@ def _segment(
     extremum = zc[extremum_px[:, 0], extremum_px[:, 1]] if m else np.empty(0)
     counts = np.bincount(labels[valid], minlength=m)
     # a motif touching the map edge or an invalid pixel is open (incomplete)
-    open_px = ~ndimage.binary_erosion(valid, structure=_EIGHT, border_value=0) & valid
+    if valid.all():
+        edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    else:
+        edge = labels[~ndimage.binary_erosion(valid, structure=_EIGHT, border_value=0) & valid]
     touching = np.zeros(m, dtype=bool)
-    touching[np.unique(labels[open_px])] = True
+    touching[np.unique(edge)] = True
     dx, dy = pixel_size_mm
     return Segmentation(
         labels=labels,

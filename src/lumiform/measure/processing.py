@@ -137,6 +137,14 @@ def _least_squares(A: np.ndarray, b: np.ndarray, *, normal: bool) -> tuple[np.nd
     return coeffs, int(rank)
 
 
+def _powers(v: np.ndarray, degree: int) -> list[np.ndarray]:
+    """``[v⁰, v¹, …, v^degree]`` by repeated multiplication."""
+    out = [np.ones_like(v)]
+    for _ in range(degree):
+        out.append(out[-1] * v)
+    return out
+
+
 def _poly_exponents(degree: int) -> tuple[tuple[int, int], ...]:
     return tuple((i, total - i) for total in range(degree + 1) for i in range(total, -1, -1))
 
@@ -263,9 +271,10 @@ class PolynomialSurface:
         """Surface height at the given coordinates, in mm."""
         xi = np.asarray(x_mm, dtype=np.float64) / self.scale_mm
         eta = np.asarray(y_mm, dtype=np.float64) / self.scale_mm
+        xp, ep = _powers(xi, self.degree), _powers(eta, self.degree)
         out = np.zeros(np.broadcast(xi, eta).shape)
         for (i, j), c in zip(self.exponents, self.coefficients_mm, strict=True):
-            out = out + c * xi**i * eta**j
+            out += c * (xp[i] * ep[j])
         return out
 
 
@@ -319,7 +328,10 @@ def level_polynomial(
     x, y = hm.coordinates_mm()
     scale = max(hm.extent_mm) / 2.0
     xi, eta = x[use] / scale, y[use] / scale
-    A = np.stack([xi**i * eta**j for i, j in exponents], axis=1)
+    xp, ep = _powers(xi, degree), _powers(eta, degree)
+    A = np.empty((xi.size, n_terms))
+    for k, (i, j) in enumerate(exponents):
+        np.multiply(xp[i], ep[j], out=A[:, k])
     z_use = hm.z_mm[use].astype(np.float64)
     coeffs, rank = _least_squares(A, z_use, normal=degree <= 3)
     if rank < n_terms:
