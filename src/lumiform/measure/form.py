@@ -104,6 +104,38 @@ def _nearer_root(a: np.ndarray, b: np.ndarray, c: np.ndarray, z: np.ndarray) -> 
     return np.where(above, t1, t2)
 
 
+def _plane_full(hm: HeightMap, form: str) -> FormRemoval:
+    """Least-squares plane of a map without invalid pixels, from separable sums.
+
+    On the full grid the pixel coordinates are centred and x depends on the column,
+    y on the row only, so the normal equations are diagonal:
+    ``a = Σ x z / Σ x²``, ``b = Σ y z / Σ y²``, ``c = mean z`` — the same plane
+    :func:`lumiform.measure.level_polynomial` fits, without the design matrix.
+    """
+    H, W = hm.shape
+    dx, dy = hm.pixel_size_mm
+    x_c = (np.arange(W) - (W - 1) / 2.0) * dx
+    y_r = ((H - 1) / 2.0 - np.arange(H)) * dy
+    z = hm.z_mm.astype(np.float64, copy=False)
+    c = float(z.mean())
+    a = float(x_c @ z.sum(axis=0) / (H * (x_c @ x_c))) if W > 1 else 0.0
+    b = float(y_r @ z.sum(axis=1) / (W * (y_r @ y_r))) if H > 1 else 0.0
+    residual = z - (a * x_c[None, :] + b * y_r[:, None] + c)
+    rms = float(np.sqrt(np.mean(residual * residual)))
+    scale = max(hm.extent_mm) / 2.0
+    detail: dict[str, Any] = {
+        "degree": 1,
+        "scale_mm": scale,
+        "coefficients_mm": [c, a * scale, b * scale],
+        "slope_x": a,
+        "slope_y": b,
+        "offset_mm": c,
+    }
+    record = {"form": form, **detail, "rms_mm": rms}
+    out = hm.with_z(residual.astype(hm.z_mm.dtype, copy=False), form=record)
+    return FormRemoval(out, form, rms, H * W, detail)
+
+
 def remove_form(
     heightmap: HeightMap, /, form: str = "plane", *, region: Any = None
 ) -> FormRemoval:
@@ -144,6 +176,8 @@ def remove_form(
     kind, degree = parse_form(form)
     if kind == "none":
         return FormRemoval(hm.with_z(hm.z_mm, form={"form": "none"}), "none", 0.0, 0, {})
+    if kind == "poly" and degree == 1 and region is None and hm.mask.all():
+        return _plane_full(hm, str(form))
     if kind == "poly":
         leveled, surf = level_polynomial(hm, degree=degree, region=region)
         detail: dict[str, Any] = {
