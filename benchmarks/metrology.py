@@ -94,7 +94,7 @@ def sinusoid_truth() -> dict[str, tuple[str, float]]:
         "sku": ("Sku = 3/2", 1.5),
         "sdq": ("Sdq = 2πA/(λ√2)", A * K / math.sqrt(2)),
         "sdr": ("Sdr (quadrature)", sdr),
-        "sk_mm": ("Sk = A(1−cos 0.4π)/0.4", A * (1 - math.cos(0.4 * math.pi)) / 0.4),
+        "sk_mm": ("Sk = −LS slope of A cos(πm), m ∈ [0, 0.4]", -12 * A * _ls_cov(0.4) / 0.4**3),
         "vmp_mm3_per_mm2": ("Vmp = Vm(0.1)", _vm(0.1)),
         "vmc_mm3_per_mm2": ("Vmc = Vm(0.8)−Vm(0.1)", _vm(0.8) - _vm(0.1)),
         "vvc_mm3_per_mm2": ("Vvc = Vv(0.1)−Vv(0.8)", _vv(0.1) - _vv(0.8)),
@@ -222,13 +222,13 @@ def gaussian_random_rows() -> list[Row]:
     n = n_side**2
     sd_ssk = math.sqrt(6 * (rho**3).sum() ** 2 / n)
     sd_sku = math.sqrt(24 * (rho**4).sum() ** 2 / n)
-    sdq_ratio = math.sqrt(1 - math.exp(-1 / sigma_px**2)) / 0.001
+    sdq_ratio = 2 * math.sqrt(1 - math.exp(-1 / (4 * sigma_px**2))) / 0.001
     surface = "Gaussian random (stat.)"
     return [
         ("Ssk = 0", surface, par.ssk, 0.0, f"±{4 * sd_ssk:.3f} (4 sd)"),
         ("Sku = 3", surface, par.sku, 3.0, f"±{4 * sd_sku:.3f} (4 sd)"),
         ("Sa/Sq = √(2/π)", surface, par.sa_mm / par.sq_mm, math.sqrt(2 / math.pi), "1 %"),
-        ("Sdq/Sq = √(1−e^(−1/σ²))/Δ", surface, par.sdq / par.sq_mm, sdq_ratio, "3 %"),
+        ("Sdq/Sq = 2√(1−e^(−1/4σ²))/Δ", surface, par.sdq / par.sq_mm, sdq_ratio, "3 %"),
     ]
 
 

@@ -331,10 +331,10 @@ class TestGaussianRandom:
         assert par.sa_mm / par.sq_mm == pytest.approx(math.sqrt(2 / math.pi), rel=0.01)
 
     def test_sdq_vs_correlation(self):
-        # central differences on the lattice: E[(z[i+1] − z[i−1])² / 4] = Sq² (1 − ρ(2)) / 2
-        # per axis, so Sdq = Sq sqrt(1 − exp(−1/σ²)) / Δ; 3 % covers the sampling error
+        # two-point differences on the lattice: E[(z[i+1] − z[i])²] = 2 Sq² (1 − ρ(1))
+        # per axis, so Sdq = 2 Sq sqrt(1 − exp(−1/4σ²)) / Δ; 3 % covers the sampling error
         par = areal_parameters(self.surface())
-        want = par.sq_mm * math.sqrt(1 - math.exp(-1 / self.SIGMA_PX**2)) / 0.001
+        want = par.sq_mm * 2 * math.sqrt(1 - math.exp(-1 / (4 * self.SIGMA_PX**2))) / 0.001
         assert par.sdq == pytest.approx(want, rel=0.03)
 
 
