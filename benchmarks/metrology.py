@@ -23,7 +23,7 @@ Surfaces (all heights in mm):
   (λ = 0.2857 mm = 142.9 px, 1000 distinct phases);
 * sinusoid + 10 % NaN — the same with 1000 rows and 10 % random invalid pixels (seed 3);
 * egg-box — z = A sin(kx x) sin(ky y), A = 2 µm, 600 × 400 px at 4 × 6 µm;
-* plateau — columns sample a prescribed piecewise-linear material-ratio curve
+* plateau — the pixels sample a prescribed piecewise-linear material-ratio curve
   (peaks 3 → 1 µm over 0–8 %, straight core 1 → −1 µm over 8–85 %, valleys to −5 µm);
 * Gaussian random — seeded white noise smoothed by a Gaussian of σ = 4 px, 1024² px;
   closed forms hold in expectation, the "target" column gives 4 standard deviations
@@ -180,9 +180,9 @@ def _plateau_curve(mr: float) -> float:
 
 
 def plateau_rows() -> list[Row]:
-    width = 1000
-    mr = (np.arange(width) + 0.5) / width
-    z = np.tile([_plateau_curve(m) for m in mr], (20, 1))
+    n = 20 * 1000  # every pixel at its own mid-rank: no repeated heights
+    mr = (np.arange(n) + 0.5) / n
+    z = np.interp(mr, *zip(*PLATEAU, strict=True)).reshape(20, 1000)
     par = areal_parameters(HeightMap(z, (0.001, 0.001)))
     (m0, h0), (m1, h1), (m2, h2), (m3, h3) = PLATEAU
     core = (h2 - h1) / (m2 - m1)
@@ -479,7 +479,7 @@ def comparison_table() -> Table:
     rng = np.random.default_rng(7)
     h, w = 240, 320
     x = np.arange(w) * d
-    a_um, lam_um = 1.5, 40.0  # 8 whole periods
+    a_um, lam_um = 1.5, w * d / 7  # 7 whole periods: 320 distinct phases
     surfaces = {
         "sinusoid": np.tile(a_um * np.sin(2 * np.pi * x / lam_um), (h, 1)),
         "step 5 µm": np.where(np.arange(w)[None, :] >= w // 2, 5.0, 0.0) * np.ones((h, 1)),
@@ -516,6 +516,7 @@ def comparison_table() -> Table:
             "Sdr": 100 * par.sdr,
             "Sk": par.sk_mm * 1e3,
             "Spk": par.spk_mm * 1e3,
+            "Svk": par.svk_mm * 1e3,
             "Smr1": 100 * par.smr1,
             "Smr2": 100 * par.smr2,
             "Vvc": par.vvc_mm3_per_mm2 * 1e3,

@@ -28,16 +28,16 @@ Definitions as implemented (n valid pixels, z relative to the mean):
   k = 2π/λ: −0.016 % at 100 pixels per period for Sdq (a quarter of the central
   difference's −0.066 %); at a one-pixel step the central difference spreads the
   jump over two pixels at half the slope and gives Sdq 1/√2 (−29 %) of this.
-* Material ratio curve: the valid heights sorted from the highest; each distinct
-  height ``v`` (counted ``m`` times with ``C`` heights above it) sits at material
-  ratio ``(C + m/2) / n`` (mid-rank plotting position), and the curve is linear
-  between those points, constant beyond the end points. ``Smc(mr)`` (height at
-  material ratio ``mr``) reads it. ``Smr(c)`` (material ratio at height ``c``) is
-  the fraction of the surface at or above ``c`` (ISO 25178-2 §4.5.1): ``(C + m)/n``
-  when ``c`` is one of the heights (a flat plateau at ``c`` counts whole), the
-  curve's inverse between them (0 above the highest point, 1 below the lowest).
-  Mid-ranks make the curve second-order accurate for sampled smooth surfaces,
-  including repeated heights (a profile extruded along y).
+* Material ratio curve: the valid heights sorted from the highest; the i-th
+  (0-based) sits at material ratio ``(i + ½)/n`` (mid-rank plotting position) and the
+  curve is linear between those points, constant beyond the end points, so equal
+  heights form a flat step as wide as their share. ``Smc(mr)`` (height at material
+  ratio ``mr``) reads it. ``Smr(c)`` (material ratio at height ``c``) is the fraction
+  of the surface at or above ``c`` (ISO 25178-2 §4.5.1): ``(C + m)/n`` when ``c`` is
+  one of the heights (``m`` pixels at it, ``C`` above), so a flat plateau at ``c``
+  counts whole; between two heights it follows the curve (0 above the highest
+  point, 1 below the lowest). A profile extruded along y repeats each height, so
+  its curve is a staircase of steps ``1/(number of columns)`` wide.
 * Functional (ISO 13565-2:1996 §4, ISO 25178-2:2021 Annex B.1): the secant of the
   material ratio curve spanning Δmr = 40 % is slid from mr = 0 to 60 % in steps of
   0.01 %; the window where its slope is least (smallest ``|dz/dmr|``, the first one
@@ -201,15 +201,16 @@ def _centred_heights(heightmap: HeightMap) -> tuple[np.ndarray, float]:
 class _Curve:
     """Material ratio curve of sorted heights (module docstring).
 
-    ``height`` holds every valid height, descending. ``levels`` are the distinct
-    heights (descending); ``mr`` the mid-rank ratio of each level, ``(C + m/2)/n``
-    with ``C`` heights above it and ``m`` equal to it, and ``at_or_above`` its
-    ``(C + m)/n``.
+    ``height`` holds every valid height, descending; the i-th sits at material ratio
+    ``(i + ½)/n``. ``levels`` are the distinct heights (descending) with the ratio
+    ``lo`` of their first and ``hi`` of their last sample, and ``at_or_above``,
+    the share of the surface at or above each.
     """
 
     height: np.ndarray
     levels: np.ndarray
-    mr: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
     at_or_above: np.ndarray
 
     @classmethod
@@ -219,12 +220,43 @@ class _Curve:
         first = np.ones(n, dtype=bool)
         first[1:] = height[1:] != height[:-1]
         starts = np.flatnonzero(first)
-        counts = np.diff(np.append(starts, n))
-        return cls(height, height[starts], (starts + 0.5 * counts) / n, (starts + counts) / n)
+        ends = np.append(starts[1:], n) - 1
+        return cls(height, height[starts], (starts + 0.5) / n, (ends + 0.5) / n, (ends + 1.0) / n)
 
     @property
     def n(self) -> int:
         return int(self.height.size)
+
+    @property
+    def mr(self) -> np.ndarray:
+        """Material ratio ``(i + ½)/n`` of each sample of `height`."""
+        return (np.arange(self.n) + 0.5) / self.n
+
+    def smc(self, mr: float | np.ndarray) -> np.ndarray:
+        """Height at material ratio `mr`: linear between the samples' plotting positions."""
+        pos = np.asarray(mr, dtype=np.float64) * self.n - 0.5
+        if self.n == 1:
+            return np.full(pos.shape, float(self.height[0]))
+        i = np.clip(np.floor(pos), 0, self.n - 2).astype(np.intp)
+        t = np.clip(pos - i, 0.0, 1.0)
+        return np.asarray(self.height[i] + t * (self.height[i + 1] - self.height[i]))
+
+    def smr(self, c: float | np.ndarray) -> np.ndarray:
+        """Fraction of the surface at or above `c` (module docstring)."""
+        c_arr = np.asarray(c, dtype=np.float64)
+        levels = self.levels
+        last = levels.size - 1
+        # k: the lowest level at or above c (index into the descending levels)
+        k = np.clip(last - np.searchsorted(levels[::-1], c_arr, side="left"), 0, last)
+        k_next = np.minimum(k + 1, last)
+        span = levels[k] - levels[k_next]
+        frac = np.divide(levels[k] - c_arr, span, out=np.zeros_like(c_arr), where=span > 0)
+        # between two levels: along the curve from the last sample of the upper level
+        # to the first of the lower one; on a level: every pixel of it counts
+        out = self.hi[k] + frac * (self.lo[k_next] - self.hi[k])
+        out = np.where(levels[k] == c_arr, self.at_or_above[k], out)
+        out = np.where(c_arr > levels[0], 0.0, out)
+        return np.asarray(np.where(c_arr < levels[-1], 1.0, out))
 
     @cached_property
     def _prefix(self) -> np.ndarray:
@@ -242,19 +274,6 @@ class _Curve:
         below = self.n - k  # heights strictly below the level
         total = float(self._prefix[-1])
         return float((below * level - (total - self._prefix[k])) / self.n)
-
-    def smc(self, mr: float | np.ndarray) -> np.ndarray:
-        """Height at material ratio `mr` (linear between the levels' mid-ranks)."""
-        return np.asarray(np.interp(np.asarray(mr, dtype=np.float64), self.mr, self.levels))
-
-    def smr(self, c: float | np.ndarray) -> np.ndarray:
-        """Fraction of the surface at or above `c` (module docstring)."""
-        c_arr = np.asarray(c, dtype=np.float64)
-        out = np.interp(c_arr, self.levels[::-1], self.mr[::-1], left=1.0, right=0.0)
-        # on a level every pixel of the level is at or above c (a flat plateau counts whole)
-        k = np.clip(np.searchsorted(-self.levels, -c_arr), 0, self.levels.size - 1)
-        out = np.where(self.levels[k] == c_arr, self.at_or_above[k], out)
-        return np.asarray(out)
 
 
 def _check_ratio(mr: Any, name: str) -> np.ndarray:
@@ -335,10 +354,10 @@ def material_ratio_curve(heightmap: HeightMap, /) -> tuple[np.ndarray, np.ndarra
 
     Returns
     -------
-    mr : numpy.ndarray, shape (M,)
-        Material ratio (fraction, ascending) at the mid-rank of each distinct height.
-    height_mm : numpy.ndarray, shape (M,)
-        The distinct heights relative to the mean plane, descending.
+    mr : numpy.ndarray, shape (n,)
+        Material ratio (fraction, ascending) ``(i + ½)/n`` of each valid pixel.
+    height_mm : numpy.ndarray, shape (n,)
+        The valid heights relative to the mean plane, descending.
 
     Raises
     ------
@@ -354,7 +373,7 @@ def material_ratio_curve(heightmap: HeightMap, /) -> tuple[np.ndarray, np.ndarra
     """
     z, _ = _centred_heights(heightmap)
     curve = _Curve.from_heights(z)
-    return curve.mr.copy(), curve.levels.copy()
+    return curve.mr, curve.height.copy()
 
 
 def material_ratio(heightmap: HeightMap, /, c_mm: Any) -> float | np.ndarray:
