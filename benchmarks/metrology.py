@@ -34,6 +34,7 @@ Surfaces (all heights in mm):
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from rich.console import Console
@@ -413,15 +414,21 @@ def _surfalize_once(z: np.ndarray) -> dict[str, float]:
 def speed_worker(which: str) -> dict[str, float]:
     """Run in a fresh process: warm up, then time 3 runs and read the peak RSS."""
     import resource
+    import time
 
     run = _ours_once if which == "lumiform" else _surfalize_once
     z = speed_map()
     run(z[:64, :64])  # imports, compiled kernels, caches
     base_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    runs = [run(z) for _ in range(3)]
+    runs, cpu = [], []
+    for _ in range(3):
+        c0 = time.process_time()
+        runs.append(run(z))
+        cpu.append(time.process_time() - c0)
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
     med["total"] = float(np.median([sum(r.values()) for r in runs]))
+    med["cpu"] = float(np.median(cpu))
     med["peak_mb"] = (peak_kb - base_kb) / 1024.0
     return med
 
@@ -456,6 +463,12 @@ def speed_table() -> Table:
         table.add_row(
             label, f"{results['lumiform'][key]:.3f}", f"{results['surfalize'][key]:.3f}", target
         )
+    table.add_row(
+        "total CPU time (all threads)",
+        f"{results['lumiform']['cpu']:.3f}",
+        f"{results['surfalize']['cpu']:.3f}",
+        "",
+    )
     table.add_row(
         "peak memory above baseline (MB)",
         f"{results['lumiform']['peak_mb']:.0f}",
@@ -560,7 +573,12 @@ def main() -> None:
 
     console = Console(width=140)
     console.print(speed_table())
-    print("Speed: lumiform and surfalize each in a fresh process; loaded machines run slower.")
+    print(
+        "Wall times: lumiform and surfalize each in a fresh process; on a machine shared\n"
+        "with other work they stretch, while the CPU time (process time, summed over\n"
+        "threads) stays close to the wall time of an idle machine. Load now: "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores."
+    )
     if "--speed" in sys.argv:
         return
     console.print(comparison_table())

@@ -73,6 +73,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from lumiform._checks import check_any_valid
 from lumiform.errors import InputError
@@ -304,41 +305,67 @@ def _check_gradient_grid(shape: tuple[int, int]) -> None:
         )
 
 
+@njit(cache=True, nogil=True)
+def _hybrid_sums(
+    z: np.ndarray, dx: float, dy: float
+) -> tuple[float, int, float, int, float, int]:  # pragma: no cover - compiled
+    """Σ(Δz_x/dx)², pairs; Σ(Δz_y/dy)², pairs; Σ cell area excess / (dx dy), cells.
+
+    One pass; NaN neighbours drop their pair or cell (module docstring).
+    """
+    H, W = z.shape
+    sx = sy = area = 0.0
+    nx = ny = nc = 0
+    for r in range(H):
+        for c in range(W):
+            z0 = z[r, c]
+            if c + 1 < W:
+                g = (z[r, c + 1] - z0) / dx
+                if np.isfinite(g):
+                    sx += g * g
+                    nx += 1
+            if r + 1 < H:
+                g = (z0 - z[r + 1, c]) / dy
+                if np.isfinite(g):
+                    sy += g * g
+                    ny += 1
+            if r + 1 < H and c + 1 < W:
+                top = (z[r, c + 1] - z0) / dx
+                bottom = (z[r + 1, c + 1] - z[r + 1, c]) / dx
+                left = (z0 - z[r + 1, c]) / dy
+                right = (z[r, c + 1] - z[r + 1, c + 1]) / dy
+                ex = (top * top, bottom * bottom)
+                ey = (left * left, right * right)
+                cell = 0.0
+                for i in range(2):
+                    for j in range(2):
+                        q = ex[i] + ey[j]
+                        # sqrt(1 + q) − 1 as q / (sqrt(1 + q) + 1): no cancellation
+                        cell += q / (np.sqrt(1.0 + q) + 1.0)
+                if np.isfinite(cell):
+                    area += 0.25 * cell
+                    nc += 1
+    return sx, nx, sy, ny, area, nc
+
+
 def _hybrid(heightmap: HeightMap) -> _Hybrid:
     """Sdq (two-point differences) and Sdr (ISO 25178-2:2021 Eq. D.15 triangulation)."""
-    z = heightmap.z_mm.astype(np.float64, copy=False)
-    dx, dy = heightmap.pixel_size_mm
     _check_gradient_grid(heightmap.shape)
-    gx = np.diff(z, axis=1) / dx  # (H, W−1): NaN where a neighbour is invalid
-    gy = -np.diff(z, axis=0) / dy  # (H−1, W): y up, the row index grows downward
-    ok_x, ok_y = np.isfinite(gx), np.isfinite(gy)
-    if not ok_x.any() or not ok_y.any():
+    z = np.ascontiguousarray(heightmap.z_mm, dtype=np.float64)
+    dx, dy = heightmap.pixel_size_mm
+    sx, nx, sy, ny, area, n_cells = _hybrid_sums(z, float(dx), float(dy))
+    if nx == 0 or ny == 0:
         raise InputError(
             "no pair of valid neighbouring pixels along "
-            f"{'x' if not ok_x.any() else 'y'}, so Sdq and Sdr cannot be computed; the "
+            f"{'x' if nx == 0 else 'y'}, so Sdq and Sdr cannot be computed; the "
             "valid region is too thin or too fragmented."
         )
-    gx2 = np.square(gx, out=gx)
-    gy2 = np.square(gy, out=gy)
-    sdq = float(np.sqrt(np.mean(gx2[ok_x]) + np.mean(gy2[ok_y])))
-    # the four corner triangles of each cell pair its bottom or top x edge with its
-    # left or right y edge; each has area ½ dx dy sqrt(1 + gx² + gy²)
-    bottom, top = gx2[1:, :], gx2[:-1, :]  # (H−1, W−1): rows r+1 and r of cell (r, c)
-    left, right = gy2[:, :-1], gy2[:, 1:]
-    excess = np.zeros(bottom.shape)
-    for ex in (bottom, top):
-        for ey in (left, right):
-            s = ex + ey
-            # sqrt(1 + s) − 1 written as s / (sqrt(1 + s) + 1): no cancellation
-            excess += s / (np.sqrt(1.0 + s) + 1.0)
-    cells = np.isfinite(excess)
-    n_cells = int(cells.sum())
     if n_cells == 0:
         raise InputError(
             "no grid cell has four valid corners, so Sdr cannot be computed; the valid "
             "region is too thin or too fragmented."
         )
-    return _Hybrid(sdq=sdq, sdr=float(0.25 * excess[cells].mean()), n_cells=n_cells)
+    return _Hybrid(sdq=float(np.sqrt(sx / nx + sy / ny)), sdr=area / n_cells, n_cells=n_cells)
 
 
 # --------------------------------------------------------------------------- public
