@@ -50,6 +50,7 @@ doi:10.1098/rspa.2004.1291.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -476,8 +477,11 @@ def feature_parameters(
     pct = _check_pruning(pruning_pct)
     zc, valid = _centred(heightmap)
     px = heightmap.pixel_size_mm
-    hills = _segment(zc, valid, px, "hills", pct)
-    dales = _segment(zc, valid, px, "dales", pct)
+    # the two segmentations are independent and their kernels release the GIL
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        hills_job = pool.submit(_segment, zc, valid, px, "hills", pct)
+        dales = _segment(zc, valid, px, "dales", pct)
+        hills = hills_job.result()
     area = float(valid.sum()) * px[0] * px[1]
 
     def chosen(seg: Segmentation, default_closed: bool) -> np.ndarray:
