@@ -381,3 +381,25 @@ class TestForm:
             remove_form(hm, "cone")
         with pytest.raises(InputError, match="degree N from 0 to 10"):
             remove_form(hm, "poly:x")
+
+
+class TestProfileOnMaps:
+    def test_band_profile_of_a_map(self):
+        # a map z = A cos(2πx/λ) + noise that varies along y only in the noise: a band
+        # 0.1 mm wide averages the noise away and the band's Ra is 2A/π (0.5 %)
+        from lumiform.measure import band_profile
+
+        rng = np.random.default_rng(8)
+        x, _ = grid_mm((101, 2001), (0.002, 0.002))
+        a, lam = 0.001, 0.1
+        z = a * np.cos(2 * np.pi * x / lam) + 0.0002 * rng.standard_normal(x.shape)
+        hm = HeightMap(z, (0.002, 0.002))
+        line = band_profile(hm, (-1.9, 0.0), (1.9, 0.0), width_mm=0.0)
+        band = band_profile(hm, (-1.9, 0.0), (1.9, 0.0), width_mm=0.1)
+        p_line = profile_parameters(line, lc_mm=0.8)
+        p_band = profile_parameters(band, lc_mm=0.8)
+        assert rel(p_band.ra_mm, 2 * a / math.pi) < TARGET
+        assert rel(p_band.rsm_mm, lam) < TARGET
+        # the line keeps the noise: its Rq is sqrt(A²/2 + σ²) (0.5 %, 2000 samples)
+        assert rel(p_line.rq_mm, math.sqrt(a**2 / 2 + 0.0002**2)) < 0.02
+        assert p_band.rq_mm < p_line.rq_mm
