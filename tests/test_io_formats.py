@@ -117,7 +117,7 @@ def test_dispatch_by_suffix(tmp_path: Path, suffix: str) -> None:
 # --------------------------------------------------------------- units and frames
 
 
-def test_x3p_stores_metres_and_y_up(tmp_path: Path) -> None:
+def test_x3p_stores_metres_row_0_first(tmp_path: Path) -> None:
     hm = _step_map()
     write_heightmap_x3p(tmp_path / "z.x3p", hm)
     layer = x3pio.read(tmp_path / "z.x3p").layers[0]
@@ -125,17 +125,32 @@ def test_x3p_stores_metres_and_y_up(tmp_path: Path) -> None:
     # The library's own reading, in metres: the 1.5 mm step is 1.5e-3 m.
     step_m = np.nanmedian(layer.z[:, 4:]) - np.nanmedian(layer.z[:, :4])
     assert step_m == pytest.approx(1.5e-3, abs=1e-4)
-    # x3p's y grows with the row; our row 0 is the top (largest y), so it is the last row.
-    np.testing.assert_allclose(layer.z[-1], hm.z_mm[0] / 1000.0, rtol=1e-15)
-    np.testing.assert_array_equal(layer.valid, np.flipud(hm.mask))
+    # row 0 first, as .tiff and .gwy and as Gwyddion and surfalize show the top row
+    # (issue 17: a flipped x3p appeared upside down there)
+    np.testing.assert_allclose(layer.z[0], hm.z_mm[0] / 1000.0, rtol=1e-15)
+    np.testing.assert_array_equal(layer.valid, hm.mask)
+    meta = x3pio.read(tmp_path / "z.x3p").metadata
+    assert meta.calibration_date is not None and meta.instrument.manufacturer == "lumiform"
 
 
-def test_sdf_stores_metres_and_y_up(tmp_path: Path) -> None:
+def test_x3p_calibration_date_from_meta(tmp_path: Path) -> None:
+    hm = _step_map()
+    dated = HeightMap(hm.z_mm, hm.pixel_size_mm, {"calibration_date": "2026-03-01T12:00:00+00:00"})
+    write_heightmap_x3p(tmp_path / "d.x3p", dated)
+    back = read_heightmap_x3p(tmp_path / "d.x3p")
+    assert back.meta["calibration_date"] == "2026-03-01T12:00:00+00:00"
+    bad = HeightMap(hm.z_mm, hm.pixel_size_mm, {"calibration_date": "March"})
+    with pytest.raises(InputError, match="not an ISO 8601 date"):
+        write_heightmap_x3p(tmp_path / "e.x3p", bad)
+
+
+def test_sdf_stores_metres_row_0_first_in_biso_1_0(tmp_path: Path) -> None:
     hm = _step_map()
     write_heightmap_sdf(tmp_path / "z.sdf", hm)
+    assert (tmp_path / "z.sdf").read_bytes()[:8] == b"bISO-1.0"  # Gwyddion 2.62 opens 1.0
     sdf = sdfio.read(tmp_path / "z.sdf")
     assert (sdf.header.x_scale, sdf.header.y_scale) == pytest.approx((2e-5, 2.5e-5), rel=1e-15)
-    np.testing.assert_allclose(sdf.data[-1], hm.z_mm[0] / 1000.0, rtol=1e-15)
+    np.testing.assert_allclose(sdf.data[0], hm.z_mm[0] / 1000.0, rtol=1e-15)
 
 
 @pytest.mark.parametrize("suffix", ["x3p", "sdf", "csv", "xyz"])
@@ -149,12 +164,12 @@ def test_step_of_1_5_mm_reads_back_as_1_5_mm(tmp_path: Path, suffix: str) -> Non
     assert back[:, :3].tolist() == [[0.0] * 3] * 4
 
 
-def test_xyz_lines_are_pixel_centres_in_mm(tmp_path: Path) -> None:
+def test_xyz_lines_are_gwyddion_points_in_metres(tmp_path: Path) -> None:
     hm = HeightMap(np.array([[1.0, 2.0], [np.nan, 4.0]]), (0.5, 0.25))
     write_heightmap_xyz(tmp_path / "z.xyz", hm)
     rows = [ln for ln in (tmp_path / "z.xyz").read_text().splitlines() if not ln.startswith("#")]
-    # x right, y up, 0 at the centre: the top-left pixel is at (-0.25, 0.125).
-    assert rows == ["-0.25 0.125 1.0", "0.25 0.125 2.0", "0.25 -0.125 4.0"]
+    # x = column · dx, y = row · dy (row 0 = top), z, all in metres; the hole is left out
+    assert rows == ["0.0 0.0 0.001", "0.0005 0.0 0.002", "0.0005 0.00025 0.004"]
 
 
 def test_foreign_xyz_without_header_finds_the_grid(tmp_path: Path) -> None:
@@ -166,14 +181,27 @@ def test_foreign_xyz_without_header_finds_the_grid(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.z_mm, [[1.0, np.nan, 3.0], [4.0, 5.0, 6.0]])
 
 
-def test_csv_layout_is_documented_header_then_grid(tmp_path: Path) -> None:
+def test_csv_layout_is_documented_header_then_points(tmp_path: Path) -> None:
     write_heightmap_csv(tmp_path / "z.csv", HeightMap(np.array([[0.5, np.nan]]), (0.1, 0.2)))
     lines = (tmp_path / "z.csv").read_text().splitlines()
     assert lines[0] == "# format: lumiform-heightmap-csv"
-    assert "# unit: mm" in lines
+    assert "# unit: m" in lines and "# format_version: 2" in lines
     assert "# pixel_size_mm: 0.1,0.2" in lines
     assert "# shape: 1,2" in lines
-    assert lines[-1] == "0.5,nan"
+    assert lines[-2:] == ["x,y,z", "0.0,0.0,0.0005"]
+
+
+def test_version_1_files_still_read(tmp_path: Path) -> None:
+    grid = "# format: lumiform-heightmap-csv\n# format_version: 1\n# unit: mm\n"
+    grid += "# pixel_size_mm: 0.1,0.2\n# shape: 1,2\n0.5,nan\n"
+    (tmp_path / "v1.csv").write_text(grid)
+    back = read_heightmap_csv(tmp_path / "v1.csv")
+    np.testing.assert_array_equal(back.z_mm, [[0.5, np.nan]])
+    xyz = "# format: lumiform-xyz\n# format_version: 1\n# unit: mm\n"
+    xyz += "# pixel_size_mm: 0.5,0.25\n# shape: 2,2\n-0.25 0.125 1.0\n0.25 -0.125 4.0\n"
+    (tmp_path / "v1.xyz").write_text(xyz)
+    back = read_heightmap_xyz(tmp_path / "v1.xyz")
+    np.testing.assert_array_equal(back.z_mm, [[1.0, np.nan], [np.nan, 4.0]])
 
 
 def test_bare_csv_needs_pixel_size(tmp_path: Path) -> None:

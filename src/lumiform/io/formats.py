@@ -107,7 +107,9 @@ _WRITERS = {
 }
 
 
-def read_heightmap(path: str | os.PathLike[str], /) -> HeightMap:
+def read_heightmap(
+    path: str | os.PathLike[str], /, *, pixel_size_mm: tuple[float, float] | None = None
+) -> HeightMap:
     """Read a height map, choosing the format by the file ending.
 
     Parameters
@@ -115,6 +117,10 @@ def read_heightmap(path: str | os.PathLike[str], /) -> HeightMap:
     path : str or os.PathLike
         ``.tif``/``.tiff``, ``.x3p``, ``.sdf``, ``.gwy`` (its first channel),
         ``.csv`` or ``.xyz``.
+    pixel_size_mm : (float, float), keyword-only, optional
+        ``(dx, dy)`` for a TIFF written by another tool, which states no pixel
+        size lumiform reads; it overrides the TIFF's own. The other formats
+        always state theirs, so giving it for them raises.
 
     Returns
     -------
@@ -133,6 +139,13 @@ def read_heightmap(path: str | os.PathLike[str], /) -> HeightMap:
             f"cannot read a height map from {p}: unknown ending {p.suffix!r}. Readable "
             f"endings: {', '.join(HEIGHTMAP_SUFFIXES)}."
         )
+    if pixel_size_mm is not None:
+        if p.suffix.lower() not in (".tif", ".tiff"):
+            raise InputError(
+                f"a pixel size applies to a TIFF; {p} is a {p.suffix} file, which states its "
+                "own pixel size. Leave the pixel size out."
+            )
+        return read_heightmap_tiff(p, pixel_size_mm=pixel_size_mm)
     return reader(p)
 
 
@@ -172,6 +185,8 @@ def convert(
     in_path: str | os.PathLike[str],
     out_path: str | os.PathLike[str],
     /,
+    *,
+    pixel_size_mm: tuple[float, float] | None = None,
 ) -> HeightMap:
     """Convert a height-map file to another format, both chosen by the file ending.
 
@@ -183,6 +198,8 @@ def convert(
     out_path : str or os.PathLike
         Any of those, ``.stl`` or ``.ply`` (points); replaced atomically if it
         exists.
+    pixel_size_mm : (float, float), keyword-only, optional
+        Pixel size of a TIFF input that states none (:func:`read_heightmap`).
 
     Returns
     -------
@@ -215,6 +232,6 @@ def convert(
             f"cannot write a height map to {dst}: unknown ending {dst.suffix!r}. Writable "
             f"endings: {', '.join(HEIGHTMAP_SUFFIXES + MESH_SUFFIXES)}."
         )
-    heightmap = read_heightmap(src)
+    heightmap = read_heightmap(src, pixel_size_mm=pixel_size_mm)
     write_heightmap(dst, heightmap)
     return heightmap

@@ -7,9 +7,16 @@
 * ``.sdf`` — surface data file (binary), through ``sdfio``, metres as
   ``float64``, NaN for invalid pixels.
 
-Both put ``y`` up along increasing rows; lumiform's row 0 is the top of the
-image (y up toward row 0). The rows are therefore written bottom row first and
-flipped back on reading, so the surface is not mirrored in other tools.
+Both are written **row 0 first**, the order of the map in memory, of lumiform's
+``.tiff`` and ``.gwy`` and of what Gwyddion 2.62, surfalize and MountainsMap show
+as the top of the image, so a map looks the same in every format (checked with
+Gwyddion's own reader in ``tests/test_io_gwyddion.py``). SDF is written in the
+``bISO-1.0`` revision, the one Gwyddion 2.62 opens (``bISO-2.0`` it does not
+recognise); its invalid points carry the ISO sentinel (the most negative
+``float64``), which Gwyddion 2.62 shows as a value, not as a hole — prefer x3p or
+``.gwy`` for maps with holes. The x3p record 2 names lumiform as the software and
+carries a creation date and a calibration date: ``meta["calibration_date"]`` (ISO
+8601) when the map has one, else the creation date.
 Converting mm ↔ m can change a ``float64`` height by one unit in the last place;
 the pixel size is rounded to 15 significant digits on reading, which undoes
 that rounding for any pixel size given with up to 15 digits. Files come back
@@ -20,6 +27,8 @@ from __future__ import annotations
 
 import io
 import os
+from datetime import UTC, datetime
+from importlib import metadata as _metadata
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +54,28 @@ __all__ = [
 ]
 
 
+def _version() -> str:
+    try:
+        return _metadata.version("lumiform")
+    except _metadata.PackageNotFoundError:  # a source tree without installation
+        return "0+unknown"
+
+
+def _calibration_date(hm: HeightMap, default: datetime) -> datetime:
+    """``meta["calibration_date"]`` as a datetime (UTC if it has no zone), else `default`."""
+    text = hm.meta.get("calibration_date")
+    if text is None:
+        return default
+    try:
+        when = datetime.fromisoformat(str(text))
+    except ValueError:
+        raise InputError(
+            f"the height map's meta['calibration_date'] = {text!r} is not an ISO 8601 date "
+            "(such as '2026-03-01T12:00:00+00:00'); fix or remove it."
+        ) from None
+    return when if when.tzinfo else when.replace(tzinfo=UTC)
+
+
 def write_heightmap_x3p(path: str | os.PathLike[str], heightmap: HeightMap, /) -> None:
     """Write a height map as an ISO 25178-72 ``.x3p`` file, atomically.
 
@@ -53,8 +84,9 @@ def write_heightmap_x3p(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     path : str or os.PathLike
         Target ``.x3p`` file; replaced if it exists.
     heightmap : lumiform.types.HeightMap
-        Heights in mm, NaN = invalid. Stored in metres as ``float64``, bottom
-        row first (x3p's y grows with the row index).
+        Heights in mm, NaN = invalid. Stored in metres as ``float64``, row 0
+        first; ``meta["calibration_date"]`` (ISO 8601 text) becomes the
+        calibration date, else the creation date does.
 
     Raises
     ------
@@ -78,10 +110,13 @@ def write_heightmap_x3p(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     target = _check_suffix(path, (".x3p",), "x3p")
     x3pio = _optional("x3pio", "x3pio", "writing .x3p")
     dx, dy = hm.pixel_size_mm
-    z_m = np.flipud(np.asarray(hm.z_mm, dtype=np.float64)) / 1000.0
+    z_m = np.asarray(hm.z_mm, dtype=np.float64) / 1000.0
+    now = datetime.now(UTC)
+    metadata = x3pio.Metadata.for_software("lumiform", _version(), date=now)
+    metadata.calibration_date = _calibration_date(hm, now)
     buffer = io.BytesIO()
     try:
-        x3pio.write(buffer, z_m, x_scale=dx / 1000.0, y_scale=dy / 1000.0)
+        x3pio.write(buffer, z_m, x_scale=dx / 1000.0, y_scale=dy / 1000.0, metadata=metadata)
     except x3pio.X3pError as err:
         raise InputError(f"cannot encode {target} as x3p: {err}.") from err
     atomic_write_bytes(target, buffer.getvalue())
@@ -99,7 +134,7 @@ def read_heightmap_x3p(path: str | os.PathLike[str], /) -> HeightMap:
     -------
     lumiform.types.HeightMap
         Heights in mm (``float64``), NaN where the file marks points invalid,
-        row 0 = the file's last row (largest y).
+        row 0 = the file's first row; ``meta["calibration_date"]`` if the file has one.
 
     Raises
     ------
@@ -126,8 +161,12 @@ def read_heightmap_x3p(path: str | os.PathLike[str], /) -> HeightMap:
         )
     layer = x3p.layers[0]
     dx_m, dy_m = layer.spacing
-    z_mm = np.flipud(np.asarray(layer.z, dtype=np.float64)) * 1000.0
-    return _heightmap_from_file(p, z_mm, (_mm_from_m(dx_m), _mm_from_m(dy_m)), {"source": str(p)})
+    z_mm = np.asarray(layer.z, dtype=np.float64) * 1000.0
+    meta: dict[str, object] = {"source": str(p)}
+    calibrated = getattr(x3p.metadata, "calibration_date", None) if x3p.metadata else None
+    if calibrated is not None:
+        meta["calibration_date"] = calibrated.isoformat()
+    return _heightmap_from_file(p, z_mm, (_mm_from_m(dx_m), _mm_from_m(dy_m)), meta)
 
 
 def write_heightmap_sdf(path: str | os.PathLike[str], heightmap: HeightMap, /) -> None:
@@ -138,8 +177,8 @@ def write_heightmap_sdf(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     path : str or os.PathLike
         Target ``.sdf`` file; replaced if it exists.
     heightmap : lumiform.types.HeightMap
-        Heights in mm, NaN = invalid. Stored in metres as ``float64``, bottom
-        row first (SDF's y grows with the row index).
+        Heights in mm, NaN = invalid. Stored in metres as ``float64`` in the
+        ``bISO-1.0`` revision, row 0 first (at most 65 535 points per row).
 
     Raises
     ------
@@ -163,11 +202,17 @@ def write_heightmap_sdf(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     target = _check_suffix(path, (".sdf",), "SDF")
     sdfio = _optional("sdfio", "sdfio", "writing .sdf")
     dx, dy = hm.pixel_size_mm
-    z_m = np.flipud(np.asarray(hm.z_mm, dtype=np.float64)) / 1000.0
+    z_m = np.asarray(hm.z_mm, dtype=np.float64) / 1000.0
+    metadata = sdfio.Metadata(revision=sdfio.Revision.ISO_1_0, manufacturer_id="lumiform")
     buffer = io.BytesIO()
     try:
         sdfio.write(
-            buffer, z_m, x_scale=dx / 1000.0, y_scale=dy / 1000.0, format=sdfio.FileFormat.BINARY
+            buffer,
+            z_m,
+            x_scale=dx / 1000.0,
+            y_scale=dy / 1000.0,
+            format=sdfio.FileFormat.BINARY,
+            metadata=metadata,
         )
     except sdfio.SdfError as err:
         raise InputError(f"cannot encode {target} as SDF: {err}.") from err
@@ -185,7 +230,7 @@ def read_heightmap_sdf(path: str | os.PathLike[str], /) -> HeightMap:
     Returns
     -------
     lumiform.types.HeightMap
-        Heights in mm (``float64``), NaN where invalid, row 0 = largest y.
+        Heights in mm (``float64``), NaN where invalid, row 0 = the file's first profile.
 
     Raises
     ------
@@ -199,6 +244,6 @@ def read_heightmap_sdf(path: str | os.PathLike[str], /) -> HeightMap:
         sdf = sdfio.read(io.BytesIO(data))
     except Exception as err:  # SdfFormatError, and decoding errors of damaged files
         raise _unreadable(p, "SDF file", f"{type(err).__name__}: {err}") from err
-    z_mm = np.flipud(np.asarray(sdf.data, dtype=np.float64)) * 1000.0
+    z_mm = np.asarray(sdf.data, dtype=np.float64) * 1000.0
     size = (_mm_from_m(sdf.header.x_scale), _mm_from_m(sdf.header.y_scale))
     return _heightmap_from_file(p, z_mm, size, {"source": str(p)})

@@ -150,8 +150,9 @@ def write_ply(
     -----
     Coordinates are ``x`` right, ``y`` up, 0 at the image centre, in mm
     (:meth:`lumiform.types.HeightMap.coordinates_mm`), stored as ``double``;
-    faces as ``int32`` vertex indices. ``meshio`` adds a ``comment Created by
-    meshio`` line with the time of writing.
+    faces as ``int32`` vertex indices. The header states the unit
+    (``comment unit mm``) and the pixel size (``comment pixel_size_mm dx dy``);
+    ``meshio`` adds a ``comment Created by meshio`` line with the time of writing.
     """
     hm = _check_heightmap(heightmap)
     check_choice(kind, PLY_KINDS, "kind")
@@ -180,13 +181,13 @@ def write_ply(
     buffer = io.BytesIO()
     meshio.write(buffer, meshio.Mesh(vertices, cells), file_format="ply", binary=True)
     data = buffer.getvalue()
+    # meshio has no way to add header lines: put them before the first element line
+    # (comment and obj_info lines are header lines any PLY reader skips). The unit
+    # line follows the convention of MeshLab and CloudCompare exports.
+    dx, dy = hm.pixel_size_mm
+    extra = f"\ncomment unit mm\ncomment pixel_size_mm {dx!r} {dy!r}"
     if kind == "organised":
-        # meshio has no way to add header lines: put the grid size before the
-        # first element line (obj_info lines are header lines any PLY reader skips).
         rows, cols = hm.shape
-        data = data.replace(
-            b"\nelement vertex ",
-            f"\nobj_info num_cols {cols}\nobj_info num_rows {rows}\nelement vertex ".encode(),
-            1,
-        )
+        extra += f"\nobj_info num_cols {cols}\nobj_info num_rows {rows}"
+    data = data.replace(b"\nelement vertex ", f"{extra}\nelement vertex ".encode(), 1)
     atomic_write_bytes(target, data)

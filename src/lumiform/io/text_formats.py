@@ -1,35 +1,30 @@
-"""Height maps as text: lumiform's grid CSV and ``x y z`` point lists (XYZ), in mm.
+"""Height maps as text: ``x y z`` point lists that Gwyddion imports, in metres.
 
-Both write every value as the shortest decimal that reads back to the same
-``float64``, so they round-trip exactly, and both keep ``meta`` (as JSON in the
-header).
-
-CSV layout (``#`` lines first, then ``H`` rows of ``W`` comma-separated heights
-in mm, row 0 = top of the image, ``nan`` = invalid)::
-
-    # format: lumiform-heightmap-csv
-    # format_version: 1
-    # unit: mm
-    # pixel_size_mm: 0.02,0.025
-    # shape: 480,640
-    # meta: {"method": "fft"}
-    0.0,0.5,nan,...
-
-XYZ layout (``x`` right, ``y`` up, 0 at the image centre, as
-:meth:`lumiform.types.HeightMap.coordinates_mm`)::
+Both ``.csv`` and ``.xyz`` are written as one point per valid pixel, ``x`` =
+column · dx, ``y`` = row · dy (row 0 = the top of the image, as the map in
+memory, ``.tiff``, ``.gwy`` and Gwyddion's display), ``z`` the height, all in
+metres — the layout of Gwyddion's "XYZ data" import, which reads both files
+without a dialog and puts them on the same grid as the ``.gwy`` of the map
+(checked in ``tests/test_io_gwyddion.py``). Invalid pixels are left out. ``#``
+header lines carry lumiform's pixel size, shape and ``meta`` (as JSON); the CSV
+has an ``x,y,z`` column line. Values are the shortest decimals of the metre
+values, so a map reads back to within one unit in the last place of its mm
+heights (the mm ↔ m conversion)::
 
     # format: lumiform-xyz
-    # format_version: 1
-    # unit: mm
+    # format_version: 2
+    # unit: m
+    # axes: x = column * dx, y = row * dy (row 0 = top of the image), z = height, in metres
     # pixel_size_mm: 0.02,0.025
     # shape: 480,640
     # meta: {}
-    -6.39 4.7875 0.125
+    0.0 0.0 1.25e-07
     ...
 
-An XYZ file without the ``pixel_size_mm``/``shape`` lines (from another tool)
-is read by taking the grid from the coordinates: the smallest spacing of the
-distinct ``x`` and ``y`` values, the grid spanning the points.
+Version 1 files (mm; the CSV a grid of ``H`` rows of ``W`` heights, the XYZ
+centred with y up) are still read. A file without lumiform's header (from another
+tool) is read as before: a grid CSV, or ``x y z`` in mm with y up, the grid taken
+from the spacing of the distinct ``x`` and ``y`` (unless ``# unit: m`` says metres).
 """
 
 from __future__ import annotations
@@ -67,7 +62,9 @@ _CSV_FORMAT = "lumiform-heightmap-csv"
 _XYZ_FORMAT = "lumiform-xyz"
 
 
-_VERSION = 1
+_VERSION = 2  # version 1: mm, CSV as a grid and XYZ centred with y up (still read)
+
+_AXES = "x = column * dx, y = row * dy (row 0 = top of the image), z = height, in metres"
 
 
 def _header_lines(fmt: str, hm: HeightMap) -> list[str]:
@@ -80,7 +77,8 @@ def _header_lines(fmt: str, hm: HeightMap) -> list[str]:
     return [
         f"# format: {fmt}",
         f"# format_version: {_VERSION}",
-        "# unit: mm",
+        "# unit: m",
+        f"# axes: {_AXES}",
         f"# pixel_size_mm: {dx!r},{dy!r}",
         f"# shape: {H},{W}",
         f"# meta: {meta}",
@@ -101,18 +99,20 @@ def _parse_header(p: Path, text: str, what: str) -> tuple[dict[str, str], list[s
                 header[key.strip()] = value.strip()
         else:
             body.append(stripped)
-    unit = header.get("unit", "mm")
-    if unit != "mm":
+    version = header.get("format_version", "1")
+    if version not in ("1", str(_VERSION)):
         raise InputError(
-            f"{what} {p} states unit {unit!r}; lumiform reads heights in mm. Convert the "
-            "file to mm (or fix its '# unit:' line)."
-        )
-    version = header.get("format_version", str(_VERSION))
-    if version != str(_VERSION):
-        raise InputError(
-            f"{what} {p} has format_version {version!r}; this lumiform reads version "
+            f"{what} {p} has format_version {version!r}; this lumiform reads versions 1 and "
             f"{_VERSION}. Upgrade lumiform (or write the file again)."
         )
+    unit = header.get("unit", "mm")
+    if unit not in ("mm", "m"):
+        raise InputError(
+            f"{what} {p} states unit {unit!r}; lumiform reads heights in mm or m. Convert the "
+            "file (or fix its '# unit:' line)."
+        )
+    header["format_version"] = version
+    header["unit"] = unit
     return header, body
 
 
@@ -145,15 +145,15 @@ def _decode_text(p: Path, data: bytes, what: str) -> str:
 
 
 def write_heightmap_csv(path: str | os.PathLike[str], heightmap: HeightMap, /) -> None:
-    """Write a height map as lumiform's grid CSV (see the module docstring), atomically.
+    """Write the valid pixels as ``x,y,z`` rows in metres (module docstring), atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         Target ``.csv`` file; replaced if it exists.
     heightmap : lumiform.types.HeightMap
-        Heights in mm, written as the shortest exact decimal, ``nan`` for
-        invalid pixels; pixel size and meta in the header.
+        Heights in mm; one row per valid pixel (row order) in metres, shortest
+        decimals; pixel size, shape and meta in the header.
 
     Raises
     ------
@@ -169,15 +169,85 @@ def write_heightmap_csv(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     >>> hm = HeightMap(np.array([[0.0, 1.5], [np.nan, 0.25]]), (0.02, 0.025))
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_heightmap_csv(pathlib.Path(d) / "z.csv", hm)
-    ...     print((pathlib.Path(d) / "z.csv").read_text().splitlines()[-2])
-    0.0,1.5
+    ...     print((pathlib.Path(d) / "z.csv").read_text().splitlines()[-3:])
+    ['0.0,0.0,0.0', '2e-05,0.0,0.0015', '2e-05,2.5e-05,0.00025']
     """
     hm = _check_heightmap(heightmap)
     target = _check_suffix(path, (".csv",), "CSV")
-    lines = _header_lines(_CSV_FORMAT, hm)
-    for row in np.asarray(hm.z_mm, dtype=np.float64):
-        lines.append(",".join(repr(v) for v in row.tolist()))
+    lines = [*_header_lines(_CSV_FORMAT, hm), "x,y,z", *_point_lines(hm, ",")]
     atomic_write_bytes(target, ("\n".join(lines) + "\n").encode("utf-8"))
+
+
+def _point_lines(hm: HeightMap, sep: str) -> list[str]:
+    """One ``x y z`` line in metres per valid pixel, row 0 first (module docstring)."""
+    rows, cols = np.nonzero(hm.mask)
+    dx, dy = hm.pixel_size_mm
+    x = (cols * (dx / 1000.0)).tolist()
+    y = (rows * (dy / 1000.0)).tolist()
+    z = (np.asarray(hm.z_mm, dtype=np.float64)[rows, cols] / 1000.0).tolist()
+    return [f"{a!r}{sep}{b!r}{sep}{c!r}" for a, b, c in zip(x, y, z, strict=True)]
+
+
+def _read_points(p: Path, header: dict[str, str], body: list[str], what: str) -> HeightMap:
+    """A version-2 point list back on its grid (module docstring)."""
+    dx, dy = _pair(p, header, "pixel_size_mm", float, what)
+    H, W = _pair(p, header, "shape", int, what)
+    lines = body[1:] if body and body[0].replace(" ", "").lower() == "x,y,z" else body
+    xyz = _parse_points(p, lines, what, "m")
+    col_f = xyz[:, 0] / (dx / 1000.0)
+    row_f = xyz[:, 1] / (dy / 1000.0)
+    z = _place(p, xyz[:, 2] * 1000.0, row_f, col_f, (H, W), (dx, dy), what)
+    return _heightmap_from_file(p, z, (float(dx), float(dy)), _meta(p, header, what))
+
+
+def _parse_points(p: Path, lines: list[str], what: str, unit: str) -> np.ndarray:
+    points = []
+    for number, line in enumerate(lines, start=1):
+        fields = line.replace(",", " ").split()
+        try:
+            if len(fields) != 3:
+                raise ValueError
+            points.append([float(v) for v in fields])
+        except ValueError:
+            raise InputError(
+                f"{what} {p}: data line {number} is not three numbers x y z "
+                f"({line[:60]!r}). Write one 'x y z' point in {unit} per line."
+            ) from None
+    xyz = np.array(points, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(xyz).all():
+        raise _unreadable(p, what, "it holds NaN or infinite coordinates; list valid points only")
+    return xyz
+
+
+def _place(
+    p: Path,
+    z_mm: np.ndarray,
+    row_f: np.ndarray,
+    col_f: np.ndarray,
+    shape: tuple[int, int],
+    size_mm: tuple[float, float],
+    what: str,
+) -> np.ndarray:
+    """Heights onto the pixels their fractional (row, col) name; NaN elsewhere."""
+    H, W = shape
+    col, row = np.rint(col_f).astype(np.int64), np.rint(row_f).astype(np.int64)
+    off_grid = (np.abs(col_f - col) > 1e-6) | (np.abs(row_f - row) > 1e-6)
+    off_grid |= (col < 0) | (col >= W) | (row < 0) | (row >= H)
+    if off_grid.any():
+        i = int(np.flatnonzero(off_grid)[0])
+        raise InputError(
+            f"{what} {p}: point {i + 1} is not on the {H}×{W} grid of pixel size "
+            f"({size_mm[0]!r}, {size_mm[1]!r}) mm. Pass the right pixel_size_mm."
+        )
+    flat = row * W + col
+    if np.unique(flat).size != flat.size:
+        raise InputError(
+            f"{what} {p} has two points on one pixel; the points are not a height map on a "
+            "grid of that pixel size. Pass a smaller pixel_size_mm or resample the points."
+        )
+    z = np.full(H * W, np.nan)
+    z[flat] = z_mm
+    return z.reshape(H, W)
 
 
 def read_heightmap_csv(
@@ -209,6 +279,9 @@ def read_heightmap_csv(
     p = Path(path)
     what = "height-map CSV"
     header, body = _parse_header(p, _decode_text(p, _read_bytes(p, what), what), what)
+    if header["format_version"] == str(_VERSION):
+        hm = _read_points(p, header, body, what)
+        return hm if pixel_size_mm is None else HeightMap(hm.z_mm, pixel_size_mm, hm.meta)
     if not body:
         raise _unreadable(p, what, "it holds no rows of heights")
     rows = []
@@ -255,15 +328,15 @@ def _resolve_size(
 
 
 def write_heightmap_xyz(path: str | os.PathLike[str], heightmap: HeightMap, /) -> None:
-    """Write the valid pixels as ``x y z`` lines in mm (see the module docstring), atomically.
+    """Write the valid pixels as ``x y z`` lines in metres (module docstring), atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         Target ``.xyz`` file; replaced if it exists.
     heightmap : lumiform.types.HeightMap
-        Heights in mm; one line per valid pixel in row order, coordinates from
-        :meth:`~lumiform.types.HeightMap.coordinates_mm`, shortest exact decimals.
+        Heights in mm; one line per valid pixel in row order, ``x = column · dx``,
+        ``y = row · dy`` and ``z`` in metres, shortest decimals.
 
     Raises
     ------
@@ -280,16 +353,11 @@ def write_heightmap_xyz(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_heightmap_xyz(pathlib.Path(d) / "z.xyz", hm)
     ...     print((pathlib.Path(d) / "z.xyz").read_text().splitlines()[-1])
-    0.01 -0.0125 0.25
+    2e-05 2.5e-05 0.00025
     """
     hm = _check_heightmap(heightmap)
     target = _check_suffix(path, (".xyz",), "XYZ")
-    x, y = hm.coordinates_mm()
-    valid = hm.mask
-    lines = _header_lines(_XYZ_FORMAT, hm)
-    z = np.asarray(hm.z_mm, dtype=np.float64)
-    for xv, yv, zv in zip(x[valid].tolist(), y[valid].tolist(), z[valid].tolist(), strict=True):
-        lines.append(f"{xv!r} {yv!r} {zv!r}")
+    lines = [*_header_lines(_XYZ_FORMAT, hm), *_point_lines(hm, " ")]
     atomic_write_bytes(target, ("\n".join(lines) + "\n").encode("utf-8"))
 
 
@@ -328,21 +396,12 @@ def read_heightmap_xyz(
     p = Path(path)
     what = "XYZ file"
     header, body = _parse_header(p, _decode_text(p, _read_bytes(p, what), what), what)
-    points = []
-    for number, line in enumerate(body, start=1):
-        fields = line.replace(",", " ").split()
-        try:
-            if len(fields) != 3:
-                raise ValueError
-            points.append([float(v) for v in fields])
-        except ValueError:
-            raise InputError(
-                f"{what} {p}: data line {number} is not three numbers x y z "
-                f"({line[:60]!r}). Write one 'x y z' point in mm per line."
-            ) from None
-    xyz = np.array(points, dtype=np.float64).reshape(-1, 3)
-    if not np.isfinite(xyz).all():
-        raise _unreadable(p, what, "it holds NaN or infinite coordinates; list valid points only")
+    if header["format_version"] == str(_VERSION) and "shape" in header:
+        hm = _read_points(p, header, body, what)
+        return hm if pixel_size_mm is None else HeightMap(hm.z_mm, pixel_size_mm, hm.meta)
+    xyz = _parse_points(p, body, what, header["unit"])
+    if header["unit"] == "m":
+        xyz = xyz * 1000.0
     if pixel_size_mm is None and "pixel_size_mm" not in header:
         dx_found = _grid_spacing(xyz[:, 0]) if len(xyz) else None
         dy_found = _grid_spacing(xyz[:, 1]) if len(xyz) else None
@@ -363,21 +422,5 @@ def read_heightmap_xyz(
         col_f = (xyz[:, 0] - xyz[:, 0].min()) / dx
         row_f = (xyz[:, 1].max() - xyz[:, 1]) / dy
         H, W = int(np.rint(row_f.max())) + 1, int(np.rint(col_f.max())) + 1
-    col, row = np.rint(col_f).astype(np.int64), np.rint(row_f).astype(np.int64)
-    off_grid = (np.abs(col_f - col) > 1e-6) | (np.abs(row_f - row) > 1e-6)
-    off_grid |= (col < 0) | (col >= W) | (row < 0) | (row >= H)
-    if off_grid.any():
-        i = int(np.flatnonzero(off_grid)[0])
-        raise InputError(
-            f"{what} {p}: point {i + 1} ({xyz[i, 0]!r}, {xyz[i, 1]!r}) is not on the "
-            f"{H}×{W} grid of pixel size ({dx!r}, {dy!r}) mm. Pass the right pixel_size_mm."
-        )
-    flat = row * W + col
-    if np.unique(flat).size != flat.size:
-        raise InputError(
-            f"{what} {p} has two points on one pixel; the points are not a height map on a "
-            "grid of that pixel size. Pass a smaller pixel_size_mm or resample the points."
-        )
-    z = np.full(H * W, np.nan)
-    z[flat] = xyz[:, 2]
-    return _heightmap_from_file(p, z.reshape(H, W), (dx, dy), _meta(p, header, what))
+    z = _place(p, xyz[:, 2], row_f, col_f, (H, W), (dx, dy), what)
+    return _heightmap_from_file(p, z, (dx, dy), _meta(p, header, what))

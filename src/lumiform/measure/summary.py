@@ -370,4 +370,8 @@ def measure_report(
             "area_above_mm2": vol.area_above_mm2,
             "area_below_mm2": vol.area_below_mm2,
         }
+        rows += [
+            {"group": "volume", "symbol": "V above", "value": vol.volume_above_mm3, "unit": "mm³"},
+            {"group": "volume", "symbol": "V below", "value": vol.volume_below_mm3, "unit": "mm³"},
+        ]
     return report
