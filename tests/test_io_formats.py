@@ -184,11 +184,11 @@ def test_foreign_xyz_without_header_finds_the_grid(tmp_path: Path) -> None:
 def test_csv_layout_is_documented_header_then_points(tmp_path: Path) -> None:
     write_heightmap_csv(tmp_path / "z.csv", HeightMap(np.array([[0.5, np.nan]]), (0.1, 0.2)))
     lines = (tmp_path / "z.csv").read_text().splitlines()
-    assert lines[0] == "# format: lumiform-heightmap-csv"
-    assert "# unit: m" in lines and "# format_version: 2" in lines
-    assert "# pixel_size_mm: 0.1,0.2" in lines
-    assert "# shape: 1,2" in lines
-    assert lines[-2:] == ["x,y,z", "0.0,0.0,0.0005"]
+    assert lines == [
+        "# format: lumiform-heightmap-csv; format_version: 2; unit: m; "
+        "pixel_size_mm: 0.1,0.2; shape: 1,2; meta: {}",
+        "0.0,0.0,0.0005",
+    ]
 
 
 def test_version_1_files_still_read(tmp_path: Path) -> None:

@@ -4,22 +4,21 @@ Both ``.csv`` and ``.xyz`` are written as one point per valid pixel, ``x`` =
 column · dx, ``y`` = row · dy (row 0 = the top of the image, as the map in
 memory, ``.tiff``, ``.gwy`` and Gwyddion's display), ``z`` the height, all in
 metres — the layout of Gwyddion's "XYZ data" import, which reads both files
-without a dialog and puts them on the same grid as the ``.gwy`` of the map
-(checked in ``tests/test_io_gwyddion.py``). Invalid pixels are left out. ``#``
-header lines carry lumiform's pixel size, shape and ``meta`` (as JSON); the CSV
-has an ``x,y,z`` column line. Values are the shortest decimals of the metre
-values, so a map reads back to within one unit in the last place of its mm
-heights (the mm ↔ m conversion)::
+without a dialog: a map without holes comes in as a data field on the same grid
+as the ``.gwy`` of the map, one with holes as XYZ points (Gwyddion keeps
+incomplete grids as point sets; checked in ``tests/test_io_gwyddion.py``).
+Invalid pixels are left out. One ``#`` header line (Gwyddion's import skips one
+line) carries lumiform's pixel size, shape and ``meta`` (as JSON). Values are
+the shortest decimals of the metre values, so a map reads back to within one unit
+in the last place of its mm heights (the mm ↔ m conversion). The header line
+(shortened here) ends with ``shape: H,W; meta: {…}``::
 
-    # format: lumiform-xyz
-    # format_version: 2
-    # unit: m
-    # axes: x = column * dx, y = row * dy (row 0 = top of the image), z = height, in metres
-    # pixel_size_mm: 0.02,0.025
-    # shape: 480,640
-    # meta: {}
+    # format: lumiform-xyz; format_version: 2; unit: m; pixel_size_mm: 0.02,0.025; …
     0.0 0.0 1.25e-07
+    2e-05 0.0 1.5e-07
     ...
+
+The CSV is the same with commas.
 
 Version 1 files (mm; the CSV a grid of ``H`` rows of ``W`` heights, the XYZ
 centred with y up) are still read. A file without lumiform's header (from another
@@ -64,25 +63,39 @@ _XYZ_FORMAT = "lumiform-xyz"
 
 _VERSION = 2  # version 1: mm, CSV as a grid and XYZ centred with y up (still read)
 
-_AXES = "x = column * dx, y = row * dy (row 0 = top of the image), z = height, in metres"
-
-
 def _header_lines(fmt: str, hm: HeightMap) -> list[str]:
+    """The header: one ``#`` line (Gwyddion's XYZ import skips one line only)."""
     dx, dy = hm.pixel_size_mm
     H, W = hm.shape
     try:
         meta = json.dumps(_json_plain(hm.meta, "heightmap.meta"))
     except InputError as err:  # the shared checker names the TIFF metadata
         raise InputError(str(err).replace("the TIFF metadata", f"the {fmt} header")) from err
-    return [
-        f"# format: {fmt}",
-        f"# format_version: {_VERSION}",
-        "# unit: m",
-        f"# axes: {_AXES}",
-        f"# pixel_size_mm: {dx!r},{dy!r}",
-        f"# shape: {H},{W}",
-        f"# meta: {meta}",
+    fields = [
+        f"format: {fmt}",
+        f"format_version: {_VERSION}",
+        "unit: m",
+        f"pixel_size_mm: {dx!r},{dy!r}",
+        f"shape: {H},{W}",
+        f"meta: {meta}",  # last: JSON may hold "; "
     ]
+    return ["# " + "; ".join(fields)]
+
+
+def _header_fields(content: str) -> list[tuple[str, str]]:
+    """``key: value`` pairs of one header line (a version-2 line holds several)."""
+    if not (content.startswith("format:") and "; " in content):
+        key, sep, value = content.partition(":")
+        return [(key.strip(), value.strip())] if sep else []
+    head, sep, meta = content.partition("; meta: ")
+    pairs = []
+    for part in head.split("; "):
+        key, colon, value = part.partition(":")
+        if colon:
+            pairs.append((key.strip(), value.strip()))
+    if sep:
+        pairs.append(("meta", meta.strip()))
+    return pairs
 
 
 def _parse_header(p: Path, text: str, what: str) -> tuple[dict[str, str], list[str]]:
@@ -94,9 +107,7 @@ def _parse_header(p: Path, text: str, what: str) -> tuple[dict[str, str], list[s
         if not stripped:
             continue
         if stripped.startswith("#"):
-            key, sep, value = stripped[1:].partition(":")
-            if sep:
-                header[key.strip()] = value.strip()
+            header.update(_header_fields(stripped[1:].strip()))
         else:
             body.append(stripped)
     version = header.get("format_version", "1")
@@ -174,7 +185,7 @@ def write_heightmap_csv(path: str | os.PathLike[str], heightmap: HeightMap, /) -
     """
     hm = _check_heightmap(heightmap)
     target = _check_suffix(path, (".csv",), "CSV")
-    lines = [*_header_lines(_CSV_FORMAT, hm), "x,y,z", *_point_lines(hm, ",")]
+    lines = [*_header_lines(_CSV_FORMAT, hm), *_point_lines(hm, ",")]
     atomic_write_bytes(target, ("\n".join(lines) + "\n").encode("utf-8"))
 
 
@@ -192,8 +203,7 @@ def _read_points(p: Path, header: dict[str, str], body: list[str], what: str) ->
     """A version-2 point list back on its grid (module docstring)."""
     dx, dy = _pair(p, header, "pixel_size_mm", float, what)
     H, W = _pair(p, header, "shape", int, what)
-    lines = body[1:] if body and body[0].replace(" ", "").lower() == "x,y,z" else body
-    xyz = _parse_points(p, lines, what, "m")
+    xyz = _parse_points(p, body, what, "m")
     col_f = xyz[:, 0] / (dx / 1000.0)
     row_f = xyz[:, 1] / (dy / 1000.0)
     z = _place(p, xyz[:, 2] * 1000.0, row_f, col_f, (H, W), (dx, dy), what)
