@@ -63,6 +63,7 @@ _XYZ_FORMAT = "lumiform-xyz"
 
 _VERSION = 2  # version 1: mm, CSV as a grid and XYZ centred with y up (still read)
 
+
 def _header_lines(fmt: str, hm: HeightMap) -> list[str]:
     """The header: one ``#`` line (Gwyddion's XYZ import skips one line only)."""
     dx, dy = hm.pixel_size_mm
