@@ -167,10 +167,68 @@ def test_measure_json_and_profile_csv(tmp_path, capsys):
     assert main([*args, "--profile=-25,0,25,0", "--profile-csv", str(csv)]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["volume"]["volume_above_mm3"] == pytest.approx(40 * 30 * 2, rel=1e-3)
+    # the profile is taken on the form-removed map: the plane over the whole area of
+    # a centred 40 × 30 mm plate 2 mm high in a 60 × 60 mm field is its mean,
+    # 2 · 1200/3600 mm, so the plate's top sits at 2 − 2/3 mm
     profile = lio.read_profile_csv(csv)
-    assert np.nanmax(profile.z_mm) == pytest.approx(2.0)
+    assert np.nanmax(profile.z_mm) == pytest.approx(2.0 - 2.0 / 3.0, rel=1e-6)
+    assert report["iso21920"]["Pt_mm"] == pytest.approx(2.0, rel=1e-6)  # P: no λc
+    assert main([*args, "--profile=-25,0,25,0", "--profile-csv", str(csv), "--form", "none"]) == 0
+    capsys.readouterr()
+    assert np.nanmax(lio.read_profile_csv(csv).z_mm) == pytest.approx(2.0)
     assert main(["measure", str(tmp_path / "plate.tiff"), "--profile", "1,2,3"]) == 2
     assert "four numbers x0, y0, x1, y1" in capsys.readouterr().err
+
+
+def test_measure_operators_units_and_header(tmp_path, capsys):
+    """The operator options reach the report, the table states them, units switch."""
+    from lumiform.types import HeightMap
+
+    x = np.arange(400) * 0.002
+    z = np.tile(0.001 * np.sin(2 * np.pi * x / 0.05), (100, 1))  # A = 1 µm, λ = 50 µm
+    lio.write_heightmap_tiff(tmp_path / "s.tiff", HeightMap(z, (0.002, 0.002)))
+    base = ["measure", str(tmp_path / "s.tiff")]
+    ops = ["--s-filter-um", "4", "--l-filter-mm", "0.25", "--edge-mm", "0.05"]
+    assert main([*base, *ops, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    cond = report["conditions"]
+    assert cond["S_filter_mm"] == 0.004 and cond["L_filter_mm"] == 0.25
+    assert cond["filter_state"] == "S=0.004 mm L=0.25 mm" and cond["edge_mm"] == 0.05
+    assert cond["evaluation_area_mm"] == pytest.approx([0.7, 0.1])
+    sq = next(r for r in report["parameters"] if r["symbol"] == "Sq")
+    # λ = 50 µm passes λc = 250 µm (1 − exp(−π(α·5)²) ≈ 1) and λs = 4 µm
+    # (exp(−π(α·0.08)²) = 0.9955): Sq = 0.9955 · A/√2 in µm
+    assert sq["unit"] == "µm" and sq["value"] == pytest.approx(
+        0.9955 * 1000 / 2**0.5 / 1000, rel=2e-3
+    )
+    assert main([*base, *ops, "--unit", "mm"]) == 0
+    out = capsys.readouterr().out
+    assert "λs = 4 µm" in out and "λc = 0.25 mm" in out and "evaluation area 0.7 × 0.1 mm" in out
+    assert "Sdr" in out and "%" in out and "e-0" not in out  # no scientific notation
+    assert main([*base, "--unit", "nm"]) == 2
+    assert "`unit` must be one of 'mm', 'um'" in capsys.readouterr().err
+
+
+def test_measure_tiff_from_another_tool_takes_its_pixel_size(tmp_path, capsys):
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "foreign.tif", np.zeros((20, 30), dtype=np.float32))
+    assert main(["measure", str(tmp_path / "foreign.tif")]) == 2
+    assert "pixel size" in capsys.readouterr().err
+    args = ["measure", str(tmp_path / "foreign.tif"), "--pixel-size-um", "2,3", "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["conditions"]["pixel_size_mm"] == [0.002, 0.003]
+    assert main(["measure", str(tmp_path / "foreign.tif"), "--pixel-size-um", "-1"]) == 2
+    assert "`--pixel-size-um` must be one or two positive numbers" in capsys.readouterr().err
+    lio.write_heightmap(
+        tmp_path / "m.x3p",
+        lio.read_heightmap(tmp_path / "foreign.tif", pixel_size_mm=(0.002, 0.002)),
+    )
+    assert main(["measure", str(tmp_path / "m.x3p"), "--pixel-size-um", "2"]) == 2
+    assert "a pixel size applies to a TIFF" in capsys.readouterr().err
+    out = tmp_path / "c.x3p"
+    assert main(["convert", str(tmp_path / "foreign.tif"), str(out), "--pixel-size-um", "5"]) == 0
+    assert lio.read_heightmap(out).pixel_size_mm == (0.005, 0.005)
 
 
 def test_capture_then_reconstruct_equals_simulate(tmp_path):
