@@ -199,7 +199,7 @@ def test_measure_operators_units_and_header(tmp_path, capsys):
     # λ = 50 µm passes λc = 250 µm (1 − exp(−π(α·5)²) ≈ 1) and λs = 4 µm
     # (exp(−π(α·0.08)²) = 0.9955): Sq = 0.9955 · A/√2 in µm
     assert sq["unit"] == "µm" and sq["value"] == pytest.approx(
-        0.9955 * 1000 / 2**0.5 / 1000, rel=2e-3
+        0.9955 / 2**0.5, rel=2e-3
     )
     assert main([*base, *ops, "--unit", "mm"]) == 0
     out = capsys.readouterr().out

@@ -450,3 +450,67 @@ def test_recipe_reconstruction_table():
         parse_recipe(base + '[reconstruction]\nmethod = "magic"\n')
     with pytest.raises(InputError, match="near_light"):
         parse_recipe(base + "[reconstruction]\nnear_light = 1\n")
+
+
+# ---------------------------------------------------------------- ISO 25178 operators
+
+
+class TestRecipeOperators:
+    """Recipes name the ISO 25178 operators per measurement (issue 17)."""
+
+    RECIPE = (
+        'name = "texture"\n[[measurement]]\nname = "roughness"\ntool = "Sq"\nmax = 1.0\n{extra}'
+    )
+
+    def _recipe(self, extra: str):
+        from lumiform.inspect import parse_recipe
+
+        return parse_recipe(self.RECIPE.format(extra=extra), source="r.toml")
+
+    def test_l_filter_removes_waviness(self):
+        # roughness λ = 50 µm (A 1 µm) on waviness λ = 2 mm (A 20 µm): the recipe's
+        # λc = 0.25 mm passes the roughness and keeps 1 − exp(−π(α λc/λ)²) = 1.1 % of
+        # the waviness (ISO 16610-21): Sq = sqrt((A_r² T_r² + A_w² T_w²)/2), 1 %
+        from lumiform.inspect import take_measurements
+        from lumiform.measure import gaussian_transmission
+
+        x = np.arange(1000) * 0.002
+        z = 0.001 * np.sin(2 * np.pi * x / 0.05) + 0.02 * np.sin(2 * np.pi * x / 2.0)
+        hm = HeightMap(np.tile(z, (300, 1)), (0.002, 0.002))  # 2 × 0.6 mm
+        plain = self._recipe("")
+        filtered = self._recipe('l_filter_mm = 0.25\nedge_mm = 0.25\nform = "plane"\n')
+        sq_plain = take_measurements(hm, plain)["roughness"]
+        sq_filtered = take_measurements(hm, filtered)["roughness"]
+        assert sq_plain > 0.01  # the waviness dominates an unfiltered Sq
+        t_r = 1 - gaussian_transmission(0.05, 0.25)
+        t_w = 1 - gaussian_transmission(2.0, 0.25)
+        want = np.sqrt(((0.001 * t_r) ** 2 + (0.02 * t_w) ** 2) / 2)
+        assert sq_filtered == pytest.approx(want, rel=0.01)
+        assert filtered.measurements[0].l_filter_mm == 0.25
+        assert plain.content_hash != filtered.content_hash
+
+    def test_hash_of_recipes_without_operators_unchanged(self):
+        spec = self._recipe("").measurements[0]
+        assert not spec.has_operators
+        assert "l_filter_mm" not in self._recipe("").to_dict()["measurement"][0]
+
+    @pytest.mark.parametrize(
+        ("extra", "message"),
+        [
+            ('form = "cone"\n', "`form` must be one of"),
+            ("l_filter_mm = 0\n", "must be a cut-off > 0"),
+            ("s_filter_um = 900\nl_filter_mm = 0.8\n", "is not below λc"),
+            ("robust = true\n", "a robust filter is an L-filter"),
+            ('robust = "yes"\nl_filter_mm = 0.8\n', "must be true or false"),
+        ],
+    )
+    def test_invalid_operators(self, extra, message):
+        with pytest.raises(InputError, match=message):
+            self._recipe(extra)
+
+    def test_operators_only_on_areal_tools(self):
+        from lumiform.inspect import parse_recipe
+
+        text = 'name = "p"\n[[measurement]]\nname = "h"\ntool = "height"\nmax = 1.0\n'
+        with pytest.raises(InputError, match="tool 'height' takes no ISO 25178 operators"):
+            parse_recipe(text + "l_filter_mm = 0.8\n", source="r.toml")

@@ -42,6 +42,9 @@ The format (every key but ``name`` optional)::
     tol_plus = 0.1              # or tol = 0.1 for ±; or min = … / max = …
     tol_minus = 0.1
     region_mm = [-10, -10, 10, 10]   # x0, y0, x1, y1 (tools that take a region)
+    # areal tools (Sa … Vvv) may name the ISO 25178 operators applied to the region:
+    # form = "plane" | "poly:N" | "sphere" | "cylinder" | "none", s_filter_um = 2.5,
+    # l_filter_mm = 0.8, robust = false, edge_mm = 0.8
 
     [[defect_rule]]
     name = "dents"
@@ -65,6 +68,7 @@ from typing import Any
 from lumiform.inspect.defects import DEFECT_KINDS
 
 __all__ = [
+    "AREAL_TOOLS",
     "MODALITIES",
     "TOOLS",
     "DefectRule",
@@ -92,6 +96,17 @@ TOOLS: dict[str, tuple[str, str]] = {
     "Sz": ("mm", "region"),
     "Ssk": ("1", "region"),
     "Sku": ("1", "region"),
+    "Sdq": ("1", "region"),
+    "Sdr": ("1", "region"),
+    "Sk": ("mm", "region"),
+    "Spk": ("mm", "region"),
+    "Svk": ("mm", "region"),
+    "Smr1": ("1", "region"),
+    "Smr2": ("1", "region"),
+    "Vmp": ("mm3/mm2", "region"),
+    "Vmc": ("mm3/mm2", "region"),
+    "Vvc": ("mm3/mm2", "region"),
+    "Vvv": ("mm3/mm2", "region"),
     "volume_above": ("mm3", ""),
     "volume_below": ("mm3", ""),
     "step_height": ("mm", "regions"),
@@ -128,7 +143,15 @@ _MEASUREMENT_KEYS = {
     "max",
     "region_mm",
     "reference_region_mm",
+    "form",
+    "s_filter_um",
+    "l_filter_mm",
+    "robust",
+    "edge_mm",
 }
+
+#: The tools the ISO 25178 operator keys (form, s_filter_um, …) apply to.
+AREAL_TOOLS = frozenset(t for t in TOOLS if t[0] in "SV" and t[1].islower())
 _RULE_KEYS = {
     "name",
     "kinds",
@@ -213,6 +236,22 @@ class MeasurementSpec:
     nominal: float | None = None
     region_mm: Region | None = None
     reference_region_mm: Region | None = None
+    form: str | None = None
+    s_filter_um: float | None = None
+    l_filter_mm: float | None = None
+    robust: bool = False
+    edge_mm: float = 0.0
+
+    @property
+    def has_operators(self) -> bool:
+        """True when the measurement names ISO 25178 operators of its own."""
+        return (
+            self.form is not None
+            or self.s_filter_um is not None
+            or self.l_filter_mm is not None
+            or self.robust
+            or self.edge_mm > 0
+        )
 
 
 @dataclass(frozen=True)
@@ -328,6 +367,18 @@ class Recipe:
                     "upper": num(m.upper),
                     "region_mm": region(m.region_mm),
                     "reference_region_mm": region(m.reference_region_mm),
+                    # operators only when named, so recipes without them keep their hash
+                    **(
+                        {
+                            "form": m.form,
+                            "s_filter_um": num(m.s_filter_um),
+                            "l_filter_mm": num(m.l_filter_mm),
+                            "robust": bool(m.robust),
+                            "edge_mm": float(m.edge_mm),
+                        }
+                        if m.has_operators
+                        else {}
+                    ),
                 }
                 for m in self.measurements
             ],

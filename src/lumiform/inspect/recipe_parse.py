@@ -29,6 +29,7 @@ from lumiform.inspect.recipe import (
     _RIG_KEYS,
     _RULE_KEYS,
     _TOP_KEYS,
+    AREAL_TOOLS,
     MODALITIES,
     TOOLS,
     DefectRule,
@@ -39,6 +40,7 @@ from lumiform.inspect.recipe import (
     Region,
     RigSpec,
 )
+from lumiform.measure.form import parse_form
 
 __all__ = ["parse_recipe"]
 
@@ -211,7 +213,51 @@ def _measurement(ctx: _Context, m: dict[str, Any], index: int) -> MeasurementSpe
             (*path, "reference_region_mm"),
             f"tool '{tool}' takes no reference region (only 'step_height' does).",
         )
-    return MeasurementSpec(name, tool, unit, low, high, nominal, region, ref_region)
+    operators = _operators(ctx, m, path, tool)
+    return MeasurementSpec(name, tool, unit, low, high, nominal, region, ref_region, **operators)
+
+
+def _operators(ctx: _Context, m: dict[str, Any], path: tuple, tool: str) -> dict[str, Any]:
+    """The ISO 25178 operator keys of an areal measurement (form, filters, edge zone)."""
+    named = [k for k in ("form", "s_filter_um", "l_filter_mm", "robust", "edge_mm") if k in m]
+    if not named:
+        return {}
+    if tool not in AREAL_TOOLS:
+        raise ctx.error(
+            (*path, named[0]),
+            f"tool '{tool}' takes no ISO 25178 operators; '{named[0]}' applies to the areal "
+            f"tools ({', '.join(sorted(AREAL_TOOLS))}).",
+        )
+    form = ctx.string(m, "form", path)
+    if form is not None:
+        try:
+            parse_form(form)
+        except InputError as err:
+            raise ctx.error((*path, "form"), str(err)) from None
+    ls_um = ctx.number(m, "s_filter_um", path, minimum=0.0)
+    lc_mm = ctx.number(m, "l_filter_mm", path, minimum=0.0)
+    for key, value in (("s_filter_um", ls_um), ("l_filter_mm", lc_mm)):
+        if value is not None and value <= 0:
+            raise ctx.error((*path, key), f"must be a cut-off > 0; got {value:g}.")
+    if ls_um is not None and lc_mm is not None and ls_um / 1000.0 >= lc_mm:
+        raise ctx.error(
+            (*path, "s_filter_um"),
+            f"λs = {ls_um:g} µm is not below λc = {lc_mm:g} mm; the S-filter must be the "
+            "shorter cut-off.",
+        )
+    robust = m.get("robust", False)
+    if not isinstance(robust, bool):
+        raise ctx.error((*path, "robust"), f"must be true or false; got {robust!r}.")
+    if robust and lc_mm is None:
+        raise ctx.error((*path, "robust"), "a robust filter is an L-filter: give 'l_filter_mm'.")
+    edge = ctx.number(m, "edge_mm", path, minimum=0.0)
+    return {
+        "form": form,
+        "s_filter_um": ls_um,
+        "l_filter_mm": lc_mm,
+        "robust": robust,
+        "edge_mm": 0.0 if edge is None else edge,
+    }
 
 
 def _rule(ctx: _Context, r: dict[str, Any], index: int) -> DefectRule:

@@ -22,13 +22,14 @@ import numpy as np
 from lumiform.errors import InputError
 from lumiform.inspect.compare import Comparison
 from lumiform.inspect.defects import Defect
-from lumiform.inspect.recipe import TOOLS, DefectRule, MeasurementSpec, Recipe
+from lumiform.inspect.recipe import AREAL_TOOLS, TOOLS, DefectRule, MeasurementSpec, Recipe
 from lumiform.measure import (
     areal_parameters,
     areal_step_height,
     crop,
     flatness,
     part_dimensions,
+    scale_limited,
     volume,
 )
 from lumiform.types import HeightMap
@@ -197,7 +198,18 @@ def _measure_one(spec: MeasurementSpec, hm: HeightMap, comparison: Comparison | 
         region_hm = crop(hm, x_mm=(x0, x1), y_mm=(y0, y1))
     if tool == "flatness":
         return float(flatness(region_hm).flatness_mm)
-    if tool in ("Sa", "Sq", "Sp", "Sv", "Sz", "Ssk", "Sku"):
+    if tool in AREAL_TOOLS:
+        if spec.has_operators:
+            # the measurement's own ISO 25178 operators on its region; without a form the
+            # map is taken as the recipe's [level] left it
+            region_hm, _ = scale_limited(
+                region_hm,
+                form=spec.form or "none",
+                ls_mm=None if spec.s_filter_um is None else spec.s_filter_um / 1000.0,
+                lc_mm=spec.l_filter_mm,
+                robust=spec.robust,
+                edge_mm=spec.edge_mm,
+            )
         par = areal_parameters(region_hm)
         for symbol, value, _unit in par.as_rows():
             if symbol == tool:
