@@ -198,9 +198,7 @@ def test_measure_operators_units_and_header(tmp_path, capsys):
     sq = next(r for r in report["parameters"] if r["symbol"] == "Sq")
     # λ = 50 µm passes λc = 250 µm (1 − exp(−π(α·5)²) ≈ 1) and λs = 4 µm
     # (exp(−π(α·0.08)²) = 0.9955): Sq = 0.9955 · A/√2 in µm
-    assert sq["unit"] == "µm" and sq["value"] == pytest.approx(
-        0.9955 / 2**0.5, rel=2e-3
-    )
+    assert sq["unit"] == "µm" and sq["value"] == pytest.approx(0.9955 / 2**0.5, rel=2e-3)
     assert main([*base, *ops, "--unit", "mm"]) == 0
     out = capsys.readouterr().out
     assert "λs = 4 µm" in out and "λc = 0.25 mm" in out and "evaluation area 0.7 × 0.1 mm" in out
