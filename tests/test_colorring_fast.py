@@ -260,13 +260,17 @@ def test_sim_slot_by_eikonal_not_polar():
     )
     img, truth = _capture("sim-slot", shape=shape, px=px, seed=6)
     kw = dict(calibration=cal, pixel_size_mm=px, footprint=truth.mask)
-    polar = reconstruct_ring(img, **kw)
+    polar = reconstruct_ring(img, integration="polar", **kw)
     eik = reconstruct_ring(img, integration="eikonal", sense="concave", **kw)
+    auto = reconstruct_ring(img, **kw)
     # measured: polar 27 %, eikonal 3.0 % at 0.15 mm pixels (walls 10 px wide), 6.6 %
-    # here at 0.2 mm (7 px); at the seed's 0.0234 mm see the benchmark
+    # here at 0.2 mm (7 px); at the seed's 0.0234 mm see the benchmark. The default
+    # (issue 18) chooses the concave eikonal candidate by the image misfit
     assert _rel_rms(polar.height_mm, truth) > 15.0
     assert _rel_rms(eik.height_mm, truth) < 9.0
     assert np.nanmin(eik.height_mm) < -0.8
+    assert auto.integration == "eikonal-concave"
+    assert _rel_rms(auto.height_mm, truth) < 9.0
     with pytest.raises(InputError, match="sense"):
         reconstruct_ring(img, sense="concave", **kw)
 

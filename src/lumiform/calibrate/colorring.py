@@ -327,7 +327,27 @@ def calibrate_ring(
     U = design(p)
     X, *_ = np.linalg.lstsq(U, obs, rcond=None)
     mix, gains = _split_mixing(X.T)
-    rms = float(np.sqrt(np.mean((U @ X - obs) ** 2)) / np.mean(gains))
+    err = (U @ X - obs) / float(np.mean(gains))
+    rms = float(np.sqrt(np.mean(err**2)))
+    per_target = (
+        float(np.sqrt(np.mean(err[: sel_p.size] ** 2))),
+        float(np.sqrt(np.mean(err[sel_p.size :] ** 2))),
+    )
+    noise = _noise_rms(plate, _usable(plate, saturation, dark)) / float(np.mean(gains))
+    excess = float(np.sqrt(max(rms**2 - noise**2, 0.0)))
+    ok = excess <= _MAX_EXCESS
+    warning = (
+        ""
+        if ok
+        else (
+            f"the ring calibration fits its captures to {100 * rms:.2g} % RMS (plate "
+            f"{100 * per_target[0]:.2g} %, sphere {100 * per_target[1]:.2g} %) where their "
+            f"noise is {100 * noise:.2g} % ({100 * excess:.2g} % unexplained): check the "
+            "targets' sizes and centring on the axis, the plate height, saturation, and "
+            "the rig's camera height and beam and lobe exponents; heights measured with "
+            "it may be off by several per cent."
+        )
+    )
     rig = replace(
         nominal,
         ring_radius_mm=trio(p[:3]),
@@ -345,7 +365,30 @@ def calibrate_ring(
         incident_deg=(incident[0], incident[1], incident[2]),
         residual_rms=rms,
         n_pixels=int(sel_p.size + sel_s.size),
+        noise_rms=float(noise),
+        residual_targets=per_target,
+        excess_rms=excess,
+        ok=bool(ok),
+        warning=warning,
     )
+
+
+#: Misfit beyond the noise above which a ring calibration is called poor (fraction of
+#: the mean gain).
+_MAX_EXCESS = 0.0025
+
+
+def _noise_rms(image: np.ndarray, usable: np.ndarray) -> float:
+    """Robust per-pixel noise of a smooth capture, averaged over the channels.
+
+    1.4826 × the MAD of horizontal neighbour differences, over √2.
+    """
+    both = usable[:, 1:] & usable[:, :-1]
+    if both.sum() < 20:
+        return 0.0
+    d = (image[:, 1:] - image[:, :-1])[both]
+    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    return float(np.mean(1.4826 * mad / np.sqrt(2.0)))
 
 
 def calibrate_sectors(

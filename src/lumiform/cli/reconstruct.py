@@ -81,9 +81,14 @@ def reconstruct_ring_cmd(
     out: Annotated[Path, typer.Option("--out", help="Output folder to write.")],
     solver: Annotated[str, typer.Option(help="fast (lookup table), pixel or region.")] = "fast",
     integration: Annotated[
-        str, typer.Option(help="polar (parts symmetric about the axis) or eikonal.")
-    ] = "polar",
-    sense: Annotated[str, typer.Option(help="eikonal: convex or concave part.")] = "convex",
+        str,
+        typer.Option(
+            help="auto (the candidate whose image fits best), poisson, eikonal or polar."
+        ),
+    ] = "auto",
+    sense: Annotated[
+        str | None, typer.Option(help="eikonal only: convex or concave part.")
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
 ) -> None:
     """Calibrate the ring light from the scan's targets and reconstruct the part's height."""
@@ -98,4 +103,6 @@ def reconstruct_ring_cmd(
     if "true_height_mm" in info:
         line += f" (true {info['true_height_mm']:.4f} mm, error {info['error_pct']:+.2f} %)"
     out_console.print(line)
+    if info.get("calibration_warning"):
+        err_console.print(f"warning: {info['calibration_warning']}")
     out_console.print(f"wrote {out}")

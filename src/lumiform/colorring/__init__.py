@@ -6,7 +6,8 @@ rings; each channel's gray value depends on the local tilt and height.
 * :mod:`~lumiform.colorring.model` — the seed's per-pixel model (Eqs. 3–15)
   and the ring-integrated model, their Jacobian and conditioning;
 * :mod:`~lumiform.colorring.solvers` — per-pixel and region-segmented solvers;
-* :mod:`~lumiform.colorring.height` — height from the tilt field (polar or eikonal);
+* :mod:`~lumiform.colorring.height` — height from the tilt field (polar, eikonal or
+  least squares with direction iterations);
 * :mod:`~lumiform.colorring.table` — the calibrated lookup table and its inversion;
 * :mod:`~lumiform.colorring.reconstruct` — the fast reconstruction of a part;
 * :mod:`~lumiform.colorring.calibration` — the calibrated ring (a record);
@@ -19,7 +20,7 @@ Calibrating the ring from captures is :mod:`lumiform.calibrate.colorring`.
 from __future__ import annotations
 
 from lumiform.colorring.calibration import RingCalibration
-from lumiform.colorring.height import height_from_tilt
+from lumiform.colorring.height import height_from_tilt, refine_directions
 from lumiform.colorring.model import (
     MODELS,
     RING_NODES,
@@ -27,12 +28,16 @@ from lumiform.colorring.model import (
     Conditioning,
     conditioning,
     forward_model,
+    forward_model_3d,
     model_jacobian,
 )
 from lumiform.colorring.reconstruct import (
+    INTEGRATIONS,
     SOLVERS,
+    PartOutline,
     RingReconstruction,
     part_footprint,
+    part_outline,
     reconstruct_ring,
 )
 from lumiform.colorring.sectors import (
@@ -46,12 +51,14 @@ from lumiform.colorring.table import RingTable, build_ring_table, invert_table
 from lumiform.colorring.thinlens import focal_length_mm, focus_height_mm, magnification
 
 __all__ = [
+    "INTEGRATIONS",
     "MODELS",
     "RING_NODES",
     "SOLVERS",
     "ColorRingResult",
     "ColorRingRig",
     "Conditioning",
+    "PartOutline",
     "RingCalibration",
     "RingReconstruction",
     "RingTable",
@@ -62,13 +69,16 @@ __all__ = [
     "focal_length_mm",
     "focus_height_mm",
     "forward_model",
+    "forward_model_3d",
     "height_from_tilt",
     "invert_table",
     "magnification",
     "model_jacobian",
     "part_footprint",
+    "part_outline",
     "reconstruct_ring",
     "reconstruct_sectors",
+    "refine_directions",
     "segment_regions",
     "solve_fast",
     "solve_pixel",

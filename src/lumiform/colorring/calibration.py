@@ -40,6 +40,19 @@ class RingCalibration:
         RMS misfit over the pixels used, as a fraction of the mean gain.
     n_pixels : int
         Pixels used (flat target + sphere).
+    noise_rms : float
+        The captures' own noise (robust, from neighbouring pixels of the plate),
+        as a fraction of the mean gain: what `residual_rms` is to be compared with.
+    residual_targets : tuple of 2 float
+        RMS misfit on the plate and on the sphere separately.
+    excess_rms : float
+        The misfit beyond the noise, ``sqrt(residual_rms² − noise_rms²)``.
+    ok : bool
+        False when `excess_rms` is above 0.25 % of the gain (measured at 0.5 %
+        noise: 0.12 % for correct targets, 0.29–0.30 % with the sphere 1 mm
+        lower or the plate 1 mm higher than stated).
+    warning : str
+        Why not ok (and what to check), "" when ok.
     """
 
     rig: ColorRingRig
@@ -48,6 +61,11 @@ class RingCalibration:
     incident_deg: tuple[float, float, float]
     residual_rms: float
     n_pixels: int
+    noise_rms: float = 0.0
+    residual_targets: tuple[float, float] = (0.0, 0.0)
+    excess_rms: float = 0.0
+    ok: bool = True
+    warning: str = ""
 
     def check_field(self, shape: tuple[int, int], pixel_size_mm: Any) -> None:
         """Raise CalibrationError unless an image matches the calibrated field of view."""

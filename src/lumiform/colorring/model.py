@@ -58,6 +58,7 @@ __all__ = [
     "Conditioning",
     "conditioning",
     "forward_model",
+    "forward_model_3d",
     "model_jacobian",
 ]
 
@@ -383,6 +384,94 @@ def forward_model(
     return _model(h, t, r, rig, model)
 
 
+def _ring_model_3d(
+    h: np.ndarray, t: np.ndarray, psi: np.ndarray, rho: np.ndarray, rig: ColorRingRig
+) -> np.ndarray:
+    """The ring model for a normal of any azimuth (see forward_model_3d)."""
+    R, Zc, gains = _arrays(rig)
+    R, Zc = R[:, None], Zc[:, None]  # (3, 1): ring, quadrature node
+    H = rig.camera_height_mm
+    h4, r4 = h[..., None, None], rho[..., None, None]
+    st, ct = np.sin(t)[..., None, None], np.cos(t)[..., None, None]
+    nx, ny = st * np.cos(psi)[..., None, None], st * np.sin(psi)[..., None, None]
+    vx, vz = -r4, H - h4
+    vn = np.sqrt(vx * vx + vz * vz)
+    vx, vz = vx / vn, vz / vn
+    nv = nx * vx + ct * vz
+    mx, my, mz = 2.0 * nv * nx - vx, 2.0 * nv * ny, 2.0 * nv * ct - vz
+    # (L − p)·m = A cos(φ − φ_m) + c0 for the LED L = (R cos φ, R sin φ, z_c): lit where > 0
+    a = R * np.sqrt(mx * mx + my * my)
+    phi_m = np.arctan2(my, mx)
+    c0 = mz * (Zc - h4) - mx * r4
+    safe = np.where(a < 1e-300, 1e-300, a)
+    half = np.arccos(np.clip(-c0 / safe, -1.0, 1.0))  # half-width of the lit arc
+    L2 = R * R + Zc * Zc
+    total = np.zeros(np.broadcast_shapes(half.shape[:-1], (3,)))
+    for side in (-1.0, 1.0):  # the lit arc is not symmetric about φ = 0 off the radial plane
+        u = side * half * (_GL_X + 1.0) / 2.0
+        cp = np.cos(phi_m + u)
+        d2 = R * R + r4 * r4 - 2.0 * R * r4 * cp + (Zc - h4) ** 2
+        d = np.sqrt(d2)
+        beam = np.clip((L2 - r4 * R * cp - h4 * Zc) / (d * np.sqrt(L2)), 0.0, None)
+        lobe = np.clip((a * np.cos(u) + c0) / d, 0.0, None)
+        f = beam**rig.beam_exponent * lobe**rig.lobe_exponent / d2
+        total = total + np.sum(_GL_W * f, axis=-1) * half[..., 0] / 2.0
+    return gains * np.cos(t)[..., None] * L2[:, 0] * total / (2.0 * np.pi)
+
+
+def forward_model_3d(
+    height_mm: Any, tilt: Any, azimuth: Any, radius_mm: Any, /, *, rig: ColorRingRig
+) -> np.ndarray:
+    """Gray values of the three channels for a normal of any direction (ring model).
+
+    :func:`forward_model` (``model="ring"``) for a surface normal that need not
+    lie in the radial plane: ``n = (sin θ cos ψ, sin θ sin ψ, cos θ)`` in the
+    frame where the pixel lies on the +x axis at ``(ρ, 0, h)``; ``ψ`` is the
+    normal's azimuth measured from the radial direction (0: leaning away from
+    the axis, π: toward it). The mirror direction of the view ray is then
+    out of the radial plane, so the lit arc of each ring, ``A cos(φ − φ_m) +
+    c₀ > 0``, is centred on ``φ_m`` and integrated on both of its halves
+    (16-point Gauss–Legendre each). A symmetric ring gives the same image for
+    ``ψ`` and ``−ψ``; far from the axis the three channels do depend on
+    ``|ψ|`` (up to 4 % of the gain at 12 mm for a 37° tilt), which is how
+    :func:`lumiform.colorring.reconstruct.reconstruct_ring` tells a faceted
+    part from a part of revolution.
+
+    Parameters
+    ----------
+    height_mm, tilt, radius_mm : array_like
+        As for :func:`forward_model` (``tilt`` is the tilt's magnitude here,
+        or signed with ``ψ`` in the radial plane).
+    azimuth : array_like
+        ``ψ`` in radians.
+    rig : ColorRingRig
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+
+    Examples
+    --------
+    In the radial plane it is :func:`forward_model`:
+
+    >>> rig = ColorRingRig()
+    >>> a = forward_model_3d(1.0, 0.3, 0.0, 8.0, rig=rig)
+    >>> b = forward_model(1.0, 0.3, 8.0, rig=rig)
+    >>> bool(np.allclose(a, b, atol=1e-12))
+    True
+    """
+    h, t, r = _broadcast(height_mm, tilt, radius_mm)
+    psi = as_float(azimuth, "azimuth").astype(np.float64)
+    try:
+        h, t, psi, r = np.broadcast_arrays(h, t, psi, r)
+    except ValueError:
+        raise InputError(
+            f"`azimuth` must broadcast with the other inputs; got shape {psi.shape} and {h.shape}."
+        ) from None
+    check_finite(psi, "azimuth")
+    return _ring_model_3d(h, t, psi, r, rig)
+
+
 def model_jacobian(
     height_mm: Any, tilt: Any, radius_mm: Any, /, *, rig: ColorRingRig, model: str = "ring"
 ) -> np.ndarray:
@@ -482,15 +571,19 @@ def _check_image(image: Any) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-def _radius_map(shape: tuple[int, int], pixel_size_mm: Any, rig: ColorRingRig) -> np.ndarray:
+def _pixel_pair(pixel_size_mm: Any) -> tuple[float, float]:
+    """``(dx, dy)`` as two positive floats, or InputError."""
     try:
         dx, dy = (float(v) for v in pixel_size_mm)
     except (TypeError, ValueError):
         raise InputError(
             f"`pixel_size_mm` must be a pair (dx, dy) in mm; got {pixel_size_mm!r}."
         ) from None
-    check_positive(dx, "pixel_size_mm[0]")
-    check_positive(dy, "pixel_size_mm[1]")
+    return check_positive(dx, "pixel_size_mm[0]"), check_positive(dy, "pixel_size_mm[1]")
+
+
+def _radius_map(shape: tuple[int, int], pixel_size_mm: Any, rig: ColorRingRig) -> np.ndarray:
+    dx, dy = _pixel_pair(pixel_size_mm)
     x, y = grid_mm(shape, (dx, dy))
     rho = np.hypot(x, y)
     inner = min(rig.ring_radius_mm)

@@ -169,8 +169,8 @@ def reconstruct_ring_scan(
     *,
     solver: str = "fast",
     passes: int = 3,
-    integration: str = "polar",
-    sense: str = "convex",
+    integration: str = "auto",
+    sense: str | None = None,
 ) -> tuple[HeightMap, dict[str, Any]]:
     """Calibrate from the scan's targets and reconstruct its part.
 
@@ -182,10 +182,12 @@ def reconstruct_ring_scan(
         For ``color_ring`` scans (:func:`lumiform.colorring.reconstruct.reconstruct_ring`).
     passes : int
         Table passes of the fast solver.
-    integration, sense : str
-        Height from tilt for ``color_ring`` scans: ``"polar"`` (parts symmetric
-        about the axis) or ``"eikonal"`` with ``sense`` ``"convex"`` /
-        ``"concave"`` (any footprint, e.g. the SIM slot).
+    integration : {"auto", "poisson", "eikonal", "polar"}
+        Height from tilt for ``color_ring`` scans
+        (:func:`lumiform.colorring.reconstruct.reconstruct_ring`): ``"auto"``
+        chooses the candidate whose rendered image fits best.
+    sense : {"convex", "concave"}, optional
+        For ``integration="eikonal"`` only.
 
     Returns
     -------
@@ -268,7 +270,14 @@ def reconstruct_ring_scan(
         z = rec.height_mm
         info.update(
             {
-                "method": f"ring/{solver}/{integration}",
+                "method": f"ring/{solver}/{rec.integration}",
+                "integration_misfit": dict(rec.integration_misfit),
+                "gains_used": list(rec.gains),
+                "base_offset_mm": rec.base_offset_mm,
+                "calibration_noise": cal.noise_rms,
+                "calibration_excess": cal.excess_rms,
+                "calibration_ok": cal.ok,
+                "calibration_warning": cal.warning,
                 "ring_radius_mm": list(cal.rig.ring_radius_mm),
                 "ring_height_mm": list(cal.rig.ring_height_mm),
                 "incident_deg": list(cal.incident_deg),
