@@ -44,6 +44,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import color_ring_heldout  # the issue-18 tables (this folder; run as a script)
 import numpy as np
 from rich.console import Console
 from rich.table import Table
@@ -66,7 +67,10 @@ ALL_SAMPLES = tuple(SEED_SAMPLES)
 SAMPLES = ALL_SAMPLES  # the selection (--samples)
 #: From the part description: the SIM slot is a pocket (concave) and not symmetric
 #: about the axis, so its height comes from the eikonal solve (|∇h| = tan|θ|).
-OPTIONS = {"sim-slot": {"integration": "eikonal", "sense": "concave"}}
+#: Issue 18: none — the default (integration="auto") chooses the height step by the
+#: image misfit (the rows print the choice); before it the slot needed
+#: {"integration": "eikonal", "sense": "concave"}.
+OPTIONS: dict[str, dict] = {}
 BALL = SphereCap(8.0, 6.0)
 POWERS = (0.85, 0.7, 0.9)
 console = Console(width=150)
@@ -206,7 +210,9 @@ def speed_table(rig: Rig, counts: tuple[int, ...]) -> None:
     img, truth = rig.ring("sim-slot", 50)
     simg, _ = rig.sectors("sim-slot", 51)
     fp = truth.mask
-    kw = dict(calibration=rig.cal, pixel_size_mm=rig.px, footprint=fp, **OPTIONS["sim-slot"])
+    kw = dict(
+        calibration=rig.cal, pixel_size_mm=rig.px, footprint=fp, **OPTIONS.get("sim-slot", {})
+    )
     reconstruct_ring(img, **kw)  # warm-up: compile, build the table
     solved = int(_dilated(fp).sum())
     sub = np.zeros(fp.shape, bool)
@@ -253,7 +259,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="smaller images, N up to 2")
     parser.add_argument("--samples", nargs="*", choices=ALL_SAMPLES, help="default: all five")
     parser.add_argument("--no-speed", action="store_true", help="skip the speed table")
+    parser.add_argument(
+        "--held-out", action="store_true", help="only the issue-18 held-out rig and parts"
+    )
+    parser.add_argument("--no-held-out", action="store_true", help="skip the held-out tables")
     args = parser.parse_args()
+    if args.held_out:
+        color_ring_heldout.run(args.quick)
+        return
     global SAMPLES
     SAMPLES = tuple(args.samples or ALL_SAMPLES)
     t0 = time.perf_counter()
@@ -263,6 +276,8 @@ def main() -> None:
     seed_table(big)
     if not args.no_speed:
         speed_table(big, (1, 2) if args.quick else (1, 2, 5, 10))
+    if not args.no_held_out:
+        color_ring_heldout.run(args.quick)
     console.print(f"total {time.perf_counter() - t0:.0f} s")
 
 

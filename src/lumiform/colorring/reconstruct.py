@@ -688,7 +688,9 @@ def reconstruct_ring(
                 c, drop = _base_offset(obs, r, table)
                 if drop > 100.0:
                     offset = c
-            prior = (height[usable] if k else np.zeros(r.shape)) + offset
+            # without a base contour the integrated height is relative: the prior stays
+            # at the level found from the colour
+            prior = (height[usable] if k and base_in_view else np.zeros(r.shape)) + offset
             t, cost, other = invert_table(obs, r, prior, table=table)
             noise2 = max(float(np.median(cost)) / 1.386, 1e-12) if cost.size else 1e-12
             # floor: the height prior's error is model error too (2 mm costs ~2e-3)
@@ -705,8 +707,10 @@ def reconstruct_ring(
                     s2 = noise2 / (4 * np.pi * smooth_px**2)
                     flat = _cost_flat(o, ra, pa, table) - c_amb < 4.0 * s2
                     t[use] = np.where(flat, 0.0, t_amb)
-            tilt = np.full(shape, np.nan)
-            valid = np.zeros(shape, bool)
+            if k == 0:
+                tilt, valid = np.full(shape, np.nan), np.zeros(shape, bool)
+            else:  # outside the region (the base) the first pass's tilt stays
+                tilt, valid = np.where(region, np.nan, tilt), valid & ~region
             valid[usable] = ok
             tilt[usable] = np.where(ok, t, np.nan)
             evidence = np.zeros(shape)

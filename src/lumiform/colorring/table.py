@@ -27,7 +27,7 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numba
@@ -38,6 +38,8 @@ from lumiform.colorring.model import ColorRingRig, _arrays, _ring_model
 from lumiform.errors import InputError
 
 __all__ = ["RingTable", "build_ring_table", "invert_table"]
+
+_IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +166,10 @@ def build_ring_table(
     n_rho = int(np.ceil(r_max / dr)) + 2
     n_h = int(np.ceil((h_hi - h_lo) / dh)) + 1
     n_t = int(np.floor((t_hi - t_lo) / dt + 1e-9)) + 1
-    values = _cached(rig, n_rho, dr, h_lo, n_h, dh, float(t_lo), n_t, float(dt))
+    # the table is at unit gains and before the crosstalk: one per geometry (a gain
+    # re-fitted on the base plane, issue 18, must not rebuild it)
+    geometry = replace(rig, gains=(1.0, 1.0, 1.0), crosstalk=_IDENTITY)
+    values = _cached(geometry, n_rho, dr, h_lo, n_h, dh, float(t_lo), n_t, float(dt))
     return RingTable(rig, dr, h_lo, dh, float(t_lo), float(dt), values)
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "SphereCap",
     "SphereDimple",
     "StepBlock",
+    "TruncatedPyramid",
     "get_part",
     "render_truth",
 ]
@@ -298,6 +299,54 @@ class RadialRipple(Part):
         safe = np.where(r > 0, r, 1.0)
         p = np.where(inside, dz_dr * x_mm / safe, 0.0)
         q = np.where(inside, dz_dr * y_mm / safe, 0.0)
+        return z, _normals_from_gradient(p, q), inside
+
+
+@dataclass(frozen=True)
+class TruncatedPyramid(Part):
+    """Square truncated pyramid centred on the axis: a faceted part (issue 18).
+
+    The base is ``2·half_base_mm`` square, the flat top ``2·half_top_mm``
+    square at ``height_mm``; the four faces slope at
+    ``atan(height / (half_base − half_top))``. On a face the normal leans
+    along x or y, up to 45° off the radial plane through the axis (at the
+    ridges), which the seed's radial integration does not allow for.
+
+    Examples
+    --------
+    >>> part = TruncatedPyramid(7.0, 3.0, 3.0)
+    >>> z, n, inside = part.evaluate(np.array([5.0, 0.0]), np.array([0.0, 0.0]))
+    >>> z.round(3).tolist(), bool(inside.all())
+    ([1.5, 3.0], True)
+    """
+
+    half_base_mm: float
+    half_top_mm: float
+    height_mm: float
+    name: str = "truncated-pyramid"
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.half_top_mm < self.half_base_mm or self.height_mm <= 0:
+            raise InputError(
+                "a truncated pyramid needs 0 <= half_top_mm < half_base_mm and height_mm > 0; "
+                f"got {self.half_top_mm}, {self.half_base_mm}, {self.height_mm}."
+            )
+
+    @property
+    def size_mm(self) -> tuple[float, float, float]:  # noqa: D102
+        d = 2 * self.half_base_mm
+        return (d, d, self.height_mm)
+
+    def evaluate(self, x_mm, y_mm):  # noqa: D102
+        a, t, h = self.half_base_mm, self.half_top_mm, self.height_mm
+        s = h / (a - t)
+        ax, ay = np.abs(x_mm), np.abs(y_mm)
+        m = np.maximum(ax, ay)
+        inside = m < a
+        z = np.where(inside, np.minimum(h, s * (a - m)), 0.0)
+        face = inside & (m > t)
+        p = np.where(face & (ax >= ay), -s * np.sign(x_mm), 0.0)
+        q = np.where(face & (ay > ax), -s * np.sign(y_mm), 0.0)
         return z, _normals_from_gradient(p, q), inside
 
 
