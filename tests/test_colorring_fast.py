@@ -269,7 +269,7 @@ def test_sim_slot_by_eikonal_not_polar():
     assert _rel_rms(polar.height_mm, truth) > 15.0
     assert _rel_rms(eik.height_mm, truth) < 9.0
     assert np.nanmin(eik.height_mm) < -0.8
-    assert auto.integration == "eikonal-concave"
+    assert auto.integration.startswith("eikonal-concave")
     assert _rel_rms(auto.height_mm, truth) < 9.0
     with pytest.raises(InputError, match="sense"):
         reconstruct_ring(img, sense="concave", **kw)

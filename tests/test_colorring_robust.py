@@ -129,9 +129,13 @@ def test_poisson_height_on_true_tilt_of_a_faceted_part():
 def test_auto_integration_suits_the_part(part, chosen, tol):
     img, truth = _render(part, seed=3)
     rec = reconstruct_ring(img, calibration=_cal(), pixel_size_mm=PIX, footprint=truth.mask)
-    if chosen is not None:
-        assert rec.integration == chosen, rec.integration_misfit
-    assert set(rec.integration_misfit) == {"poisson", "eikonal-convex", "eikonal-concave"}
+    if chosen is not None:  # as it is or refined by a direction iteration
+        assert rec.integration.startswith(chosen), rec.integration_misfit
+    assert set(rec.integration_misfit) == {
+        "poisson",
+        "eikonal-convex-refined",
+        "eikonal-concave-refined",
+    }
     assert _rms_pct(rec.height_mm, truth) < tol
 
 

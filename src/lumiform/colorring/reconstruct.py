@@ -20,10 +20,10 @@ suit:
   radial field integrated by least squares with direction iterations
   (``"poisson"``: parts of revolution, convex and concave in one part), and
   the eikonal solution ``|∇h| = tan|θ|`` from the contour rising or sinking
-  (faceted parts: pyramids, pockets), each refined by one direction
-  iteration — and keeps the one whose rendered image, through the 3-D ring
-  model (:func:`lumiform.colorring.model.forward_model_3d`, normals of any azimuth),
-  best matches the capture.
+  (faceted parts: pyramids, pockets), refined by one direction iteration —
+  and keeps the one whose rendered image, through the 3-D ring
+  model (:func:`lumiform.colorring.model.forward_model_3d`, normals of any
+  azimuth), best matches the capture.
 - **Sign by local evidence.** Near the axis a full ring lights ``θ`` and
   ``−θ`` alike. Each pixel's evidence for its sign is the misfit contrast of
   the two signs (a log-likelihood ratio); it is summed over a Gaussian window
@@ -108,9 +108,10 @@ class RingReconstruction:
     total_s : float
         Wall time of the whole reconstruction, seconds.
     integration : str
-        The height step used: ``"poisson"``, ``"eikonal-convex"``,
-        ``"eikonal-concave"`` or ``"polar"`` (``integration="auto"`` names
-        the candidate it chose).
+        The height step used: ``"poisson"``, ``"eikonal-convex-refined"``,
+        ``"eikonal-concave-refined"`` (the eikonal solve and one direction
+        iteration; ``integration="auto"`` chooses among these three),
+        ``"eikonal-convex"``, ``"eikonal-concave"`` or ``"polar"``.
     integration_misfit : dict of str to float
         ``integration="auto"``: each candidate's mean image misfit (the 3-D
         ring model's squared residual over the footprint, in units of the
@@ -460,15 +461,22 @@ def _candidates(
     field: np.ndarray, fp: np.ndarray, px: tuple[float, float], which: tuple[str, ...]
 ) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
+    plain: dict[str, np.ndarray] = {}
     for name in which:
         if name == "poisson":
             out[name] = height_from_tilt(field, mask=fp, pixel_size_mm=px, method="poisson")
         elif name == "polar":
             out[name] = height_from_tilt(field, mask=fp, pixel_size_mm=px)
-        else:
+        else:  # "eikonal-<sense>" or "eikonal-<sense>-refined"
             sense = name.split("-")[1]
-            z = height_from_tilt(field, mask=fp, pixel_size_mm=px, method="eikonal", sense=sense)
-            out[name] = refine_directions(z, field, mask=fp, pixel_size_mm=px, iterations=1)
+            if sense not in plain:
+                plain[sense] = height_from_tilt(
+                    field, mask=fp, pixel_size_mm=px, method="eikonal", sense=sense
+                )
+            z = plain[sense]
+            if name.endswith("-refined"):
+                z = refine_directions(z, field, mask=fp, pixel_size_mm=px, iterations=1)
+            out[name] = z
     return out
 
 
@@ -508,7 +516,11 @@ def _height_step(
 
 def _steps_for(integration: str, sense: str | None) -> tuple[str, ...]:
     if integration == "auto":
-        return ("poisson", "eikonal-convex", "eikonal-concave")
+        # the refined eikonal only: the image misfit tells the family (rising, sinking,
+        # both) reliably but not a direction iteration's effect on the depth (the plain
+        # eikonal fits the image of the held-out slot better and is 3.7 % off where the
+        # refined one is 1.4 %, 0.075 mm pixels)
+        return ("poisson", "eikonal-convex-refined", "eikonal-concave-refined")
     if integration == "eikonal":
         return (f"eikonal-{sense or 'convex'}",)
     return (integration,)
@@ -526,7 +538,6 @@ def reconstruct_ring(
     saturation: float = 0.999,
     dark: float = 0.01,
     max_residual: float = 0.02,
-    footprint_threshold_deg: float = 3.0,
     smooth_px: float = 1.5,
     integration: str = "auto",
     sense: str | None = None,
@@ -558,9 +569,6 @@ def reconstruct_ring(
         pixels saturated in one channel raises.
     max_residual : float
         Largest RMS misfit of a valid pixel, as a fraction of the gain.
-    footprint_threshold_deg : float
-        Kept for :func:`part_footprint` callers; the automatic outline is
-        :func:`part_outline`'s.
     smooth_px : float
         ``solver="fast"``: pixels whose tilt sign the ring cannot tell (near
         the axis) are inverted from the colour averaged over a Gaussian window
@@ -570,8 +578,8 @@ def reconstruct_ring(
         ``"auto"`` (default): the candidate whose image fits best (module
         notes; decided on the first pass, kept after). ``"poisson"``: signed
         radial field, least squares, direction iterations. ``"eikonal"``:
-        ``|∇h| = tan|θ|`` from the contour with `sense`, plus one direction
-        iteration. ``"polar"``: the seed's radial line integrals (Eqs. 16–22).
+        ``|∇h| = tan|θ|`` from the contour with `sense` (as before issue 18).
+        ``"polar"``: the seed's radial line integrals (Eqs. 16–22).
     sense : {"convex", "concave"}, optional
         ``integration="eikonal"`` only (default "convex").
     refit_gains : bool, optional
@@ -661,9 +669,9 @@ def reconstruct_ring(
                 "calibrated gains (refit_gains=False) or recalibrate."
             )
         rig = rig.with_gains(refitted)
-    # without a footprint the first pass covers the field (the base's tilt too)
-    first = region if given else np.ones(shape, bool)
-    _check_saturation(img, saturation, region)
+    # no part found in the field: the first pass covers it (a plane's tilt)
+    first = region if fp.any() else np.ones(shape, bool)
+    _check_saturation(img, saturation, first)
     lit = np.all(img < saturation, axis=-1) & np.any(img > dark, axis=-1)
     _, _, gains = _arrays(rig)
     steps = _steps_for(integration, sense)
