@@ -1,6 +1,18 @@
-"""Validation table: ISO 25178-2 parameters and ISO 16610 Gaussian filters vs closed form.
+"""Metrology benchmark: accuracy vs closed form and surfalize, speed and memory.
 
-Run with ``.venv/bin/python benchmarks/metrology.py``. Each areal parameter is computed
+Run with ``.venv/bin/python benchmarks/metrology.py`` (``--speed`` for the speed and
+memory table only). Three tables:
+
+1. speed and peak memory of the full ISO 25178-2 set (F-operator plane, height,
+   hybrid, functional, volume, Sal/Str/Std, feature parameters) on a 1296 × 966 map,
+   lumiform next to surfalize on the same map, each in its own process (median of 3
+   runs; peak memory = the process's peak RSS above its level after imports and a
+   warm-up on a small map, so compiled kernels are not timed);
+2. lumiform vs surfalize vs closed form on sinusoidal, stepped, pitted and random
+   surfaces;
+3. the validation table below.
+
+Each areal parameter is computed
 by lumiform on analytic surfaces and printed next to its closed-form value (or an
 independent numerical quadrature, noted in the row); the Gaussian filter's measured
 transmission is printed next to exp(−π (α λc / λ)²). Nothing is stored.
@@ -11,7 +23,7 @@ Surfaces (all heights in mm):
   (λ = 0.2857 mm = 142.9 px, 1000 distinct phases);
 * sinusoid + 10 % NaN — the same with 1000 rows and 10 % random invalid pixels (seed 3);
 * egg-box — z = A sin(kx x) sin(ky y), A = 2 µm, 600 × 400 px at 4 × 6 µm;
-* plateau — columns sample a prescribed piecewise-linear material-ratio curve
+* plateau — the pixels sample a prescribed piecewise-linear material-ratio curve
   (peaks 3 → 1 µm over 0–8 %, straight core 1 → −1 µm over 8–85 %, valleys to −5 µm);
 * Gaussian random — seeded white noise smoothed by a Gaussian of σ = 4 px, 1024² px;
   closed forms hold in expectation, the "target" column gives 4 standard deviations
@@ -22,6 +34,7 @@ Surfaces (all heights in mm):
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from rich.console import Console
@@ -82,7 +95,7 @@ def sinusoid_truth() -> dict[str, tuple[str, float]]:
         "sku": ("Sku = 3/2", 1.5),
         "sdq": ("Sdq = 2πA/(λ√2)", A * K / math.sqrt(2)),
         "sdr": ("Sdr (quadrature)", sdr),
-        "sk_mm": ("Sk = A(1−cos 0.4π)/0.4", A * (1 - math.cos(0.4 * math.pi)) / 0.4),
+        "sk_mm": ("Sk = −LS slope of A cos(πm), m ∈ [0, 0.4]", -12 * A * _ls_cov(0.4) / 0.4**3),
         "vmp_mm3_per_mm2": ("Vmp = Vm(0.1)", _vm(0.1)),
         "vmc_mm3_per_mm2": ("Vmc = Vm(0.8)−Vm(0.1)", _vm(0.8) - _vm(0.1)),
         "vvc_mm3_per_mm2": ("Vvc = Vv(0.1)−Vv(0.8)", _vv(0.1) - _vv(0.8)),
@@ -168,9 +181,9 @@ def _plateau_curve(mr: float) -> float:
 
 
 def plateau_rows() -> list[Row]:
-    width = 1000
-    mr = (np.arange(width) + 0.5) / width
-    z = np.tile([_plateau_curve(m) for m in mr], (20, 1))
+    n = 20 * 1000  # every pixel at its own mid-rank: no repeated heights
+    mr = (np.arange(n) + 0.5) / n
+    z = np.interp(mr, *zip(*PLATEAU, strict=True)).reshape(20, 1000)
     par = areal_parameters(HeightMap(z, (0.001, 0.001)))
     (m0, h0), (m1, h1), (m2, h2), (m3, h3) = PLATEAU
     core = (h2 - h1) / (m2 - m1)
@@ -210,13 +223,13 @@ def gaussian_random_rows() -> list[Row]:
     n = n_side**2
     sd_ssk = math.sqrt(6 * (rho**3).sum() ** 2 / n)
     sd_sku = math.sqrt(24 * (rho**4).sum() ** 2 / n)
-    sdq_ratio = math.sqrt(1 - math.exp(-1 / sigma_px**2)) / 0.001
+    sdq_ratio = 2 * math.sqrt(1 - math.exp(-1 / (4 * sigma_px**2))) / 0.001
     surface = "Gaussian random (stat.)"
     return [
         ("Ssk = 0", surface, par.ssk, 0.0, f"±{4 * sd_ssk:.3f} (4 sd)"),
         ("Sku = 3", surface, par.sku, 3.0, f"±{4 * sd_sku:.3f} (4 sd)"),
         ("Sa/Sq = √(2/π)", surface, par.sa_mm / par.sq_mm, math.sqrt(2 / math.pi), "1 %"),
-        ("Sdq/Sq = √(1−e^(−1/σ²))/Δ", surface, par.sdq / par.sq_mm, sdq_ratio, "3 %"),
+        ("Sdq/Sq = 2√(1−e^(−1/4σ²))/Δ", surface, par.sdq / par.sq_mm, sdq_ratio, "3 %"),
     ]
 
 
@@ -335,7 +348,240 @@ def seed_table() -> Table:
     return table
 
 
+# ------------------------------------------------------------------ speed and memory
+SPEED_SHAPE = (966, 1296)  # rows, columns
+SPEED_PX_MM = 0.002
+SPEED_TARGET_S, SPEED_TARGET_MB = 1.0, 300.0
+
+
+def speed_map() -> np.ndarray:
+    """Seeded random texture (Gaussian-correlated, σ = 3 px, Sq 0.5 µm) on a tilt, in mm."""
+    rng = np.random.default_rng(2025)
+    z = ndimage.gaussian_filter(rng.standard_normal(SPEED_SHAPE), 3.0)
+    rows, cols = np.mgrid[: SPEED_SHAPE[0], : SPEED_SHAPE[1]] * SPEED_PX_MM
+    return 0.0005 * z / z.std() + 0.002 * cols - 0.001 * rows
+
+
+def _ours_once(z: np.ndarray) -> dict[str, float]:
+    import time
+
+    from lumiform.measure import (
+        areal_parameters,
+        feature_parameters,
+        scale_limited,
+        spatial_parameters,
+    )
+
+    hm = HeightMap(z, (SPEED_PX_MM, SPEED_PX_MM))
+    t0 = time.perf_counter()
+    sl, _ = scale_limited(hm, form="plane")
+    t1 = time.perf_counter()
+    areal_parameters(sl)
+    t2 = time.perf_counter()
+    spatial_parameters(sl)
+    t3 = time.perf_counter()
+    feature_parameters(sl)
+    t4 = time.perf_counter()
+    return {"form": t1 - t0, "areal": t2 - t1, "spatial": t3 - t2, "features": t4 - t3}
+
+
+def _surfalize_once(z: np.ndarray) -> dict[str, float]:
+    import time
+    import warnings
+
+    from surfalize import Surface
+
+    t0 = time.perf_counter()
+    surf = Surface(z * 1000.0, SPEED_PX_MM * 1000.0, SPEED_PX_MM * 1000.0).level()
+    t1 = time.perf_counter()
+    for name in ("Sa", "Sq", "Sp", "Sv", "Sz", "Ssk", "Sku", "Sdq", "Sdr", "Sk", "Spk", "Svk"):
+        getattr(surf, name)()
+    for name in ("Smr1", "Smr2", "Vmp", "Vmc", "Vvc", "Vvv"):
+        getattr(surf, name)()
+    t2 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        surf.Sal()
+        surf.Str()
+        surf.Std()
+    t3 = time.perf_counter()
+    for name in ("Spd", "Spc", "S5p", "S5v", "S10z"):
+        getattr(surf, name)()
+    t4 = time.perf_counter()
+    return {"form": t1 - t0, "areal": t2 - t1, "spatial": t3 - t2, "features": t4 - t3}
+
+
+def speed_worker(which: str) -> dict[str, float]:
+    """Run in a fresh process: warm up, then time 3 runs and read the peak RSS."""
+    import resource
+    import time
+
+    run = _ours_once if which == "lumiform" else _surfalize_once
+    z = speed_map()
+    run(z[:64, :64])  # imports, compiled kernels, caches
+    base_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    runs, cpu = [], []
+    for _ in range(3):
+        c0 = time.process_time()
+        runs.append(run(z))
+        cpu.append(time.process_time() - c0)
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+    med["total"] = float(np.median([sum(r.values()) for r in runs]))
+    med["cpu"] = float(np.median(cpu))
+    med["peak_mb"] = (peak_kb - base_kb) / 1024.0
+    return med
+
+
+def speed_table() -> Table:
+    import json
+    import subprocess
+    import sys
+
+    results = {}
+    for which in ("lumiform", "surfalize"):
+        out = subprocess.run(
+            [sys.executable, __file__, "--worker", which],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        results[which] = json.loads(out.stdout.strip().splitlines()[-1])
+    shape = f"{SPEED_SHAPE[1]} × {SPEED_SHAPE[0]}"
+    table = Table(title=f"full ISO 25178-2 set on a {shape} map (median of 3, seconds)")
+    for column in ("stage", "lumiform", "surfalize", "target"):
+        table.add_column(column, justify="left" if column == "stage" else "right")
+    labels = {
+        "form": "F-operator (LS plane)",
+        "areal": "height, hybrid, functional, volume",
+        "spatial": "Sal, Str, Std",
+        "features": "Spd, Spc, S5p, S5v, S10z (+ Sha, Sda)",
+        "total": "total",
+    }
+    for key, label in labels.items():
+        target = f"< {SPEED_TARGET_S:g} s" if key == "total" else ""
+        table.add_row(
+            label, f"{results['lumiform'][key]:.3f}", f"{results['surfalize'][key]:.3f}", target
+        )
+    table.add_row(
+        "total CPU time (all threads)",
+        f"{results['lumiform']['cpu']:.3f}",
+        f"{results['surfalize']['cpu']:.3f}",
+        "",
+    )
+    table.add_row(
+        "peak memory above baseline (MB)",
+        f"{results['lumiform']['peak_mb']:.0f}",
+        f"{results['surfalize']['peak_mb']:.0f}",
+        f"< {SPEED_TARGET_MB:g} MB",
+    )
+    return table
+
+
+# ------------------------------------------------------------------ vs surfalize
+def comparison_table() -> Table:
+    """lumiform vs surfalize vs closed form on four surfaces (µm, %)."""
+    from surfalize import Surface
+
+    from lumiform.measure import feature_parameters, spatial_parameters
+
+    d = 0.5  # µm
+    table = Table(title="lumiform vs surfalize vs closed form (µm, %, 1/µm)")
+    for column in ("surface", "parameter", "lumiform", "surfalize", "Δ %", "closed form"):
+        table.add_column(column, justify="left" if column in ("surface", "parameter") else "right")
+    rng = np.random.default_rng(7)
+    h, w = 240, 320
+    x = np.arange(w) * d
+    a_um, lam_um = 1.5, w * d / 7  # 7 whole periods: 320 distinct phases
+    surfaces = {
+        "sinusoid": np.tile(a_um * np.sin(2 * np.pi * x / lam_um), (h, 1)),
+        "step 5 µm": np.where(np.arange(w)[None, :] >= w // 2, 5.0, 0.0) * np.ones((h, 1)),
+        "random": 2.0 * ndimage.gaussian_filter(rng.standard_normal((h, w)), 3, mode="wrap"),
+    }
+    pitted = np.zeros((h, w))
+    holes = rng.random((h, w)) < 0.109
+    pitted[holes] = -3.0 * rng.random(int(holes.sum()))
+    surfaces["plateau + pits"] = pitted
+    k = 2 * math.pi / lam_um
+    closed = {
+        "sinusoid": {
+            "Sa": 2 * a_um / math.pi,
+            "Sq": a_um / math.sqrt(2),
+            "Sdq": a_um * k / math.sqrt(2),
+            "Sk": -12 * a_um * _ls_cov(0.4) / 0.4**3,
+            "Sal": lam_um * math.acos(0.2) / (2 * math.pi),
+        },
+        "step 5 µm": {
+            "Sa": 2.5,
+            "Sdq": (5.0 / d) / math.sqrt(w - 1),
+            "Sdr": 100 * (math.sqrt(1 + (5.0 / d) ** 2) - 1) / (w - 1),
+        },
+        "plateau + pits": {"Smr1": 100 * (1 - holes.mean()), "Smr2": 100 * (1 - holes.mean())},
+    }
+    for name, z in surfaces.items():
+        surf = Surface(z, d, d)
+        hm = HeightMap(z * 1e-3, (d * 1e-3, d * 1e-3))
+        par = areal_parameters(hm)
+        ours = {
+            "Sa": par.sa_mm * 1e3,
+            "Sq": par.sq_mm * 1e3,
+            "Sdq": par.sdq,
+            "Sdr": 100 * par.sdr,
+            "Sk": par.sk_mm * 1e3,
+            "Spk": par.spk_mm * 1e3,
+            "Svk": par.svk_mm * 1e3,
+            "Smr1": 100 * par.smr1,
+            "Smr2": 100 * par.smr2,
+            "Vvc": par.vvc_mm3_per_mm2 * 1e3,
+        }
+        theirs = {key: getattr(surf, key)() for key in ours}
+        if name in ("sinusoid", "random"):
+            import warnings
+
+            sp = spatial_parameters(hm)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ours["Sal"], theirs["Sal"] = sp.sal_mm * 1e3, surf.Sal()
+        if name == "random":
+            sp = spatial_parameters(hm)
+            ours["Str"], theirs["Str"] = sp.str_, surf.Str()
+            ft = feature_parameters(hm, exclude_edge=True)
+            ours["Spc"], theirs["Spc"] = ft.spc_per_mm * 1e-3, surf.Spc()
+            ours["S10z"], theirs["S10z"] = ft.s10z_mm * 1e3, surf.S10z()
+        for key, value in ours.items():
+            other = float(theirs[key])
+            delta = "—" if other == 0 else f"{100 * (value - other) / abs(other):+.3f}"
+            truth = closed.get(name, {}).get(key)
+            table.add_row(
+                name,
+                key,
+                f"{value:.6g}",
+                f"{other:.6g}",
+                delta,
+                "—" if truth is None else f"{truth:.6g}",
+            )
+    return table
+
+
+def _ls_cov(w: float) -> float:
+    """∫₀^w (m − w/2) cos(π m) dm: the least-squares slope's moment (Sk closed form)."""
+    return (math.sin(math.pi * w) * w / 2) / math.pi + (math.cos(math.pi * w) - 1) / math.pi**2
+
+
 def main() -> None:
+    import sys
+
+    console = Console(width=140)
+    console.print(speed_table())
+    print(
+        "Wall times: lumiform and surfalize each in a fresh process; on a machine shared\n"
+        "with other work they stretch, while the CPU time (process time, summed over\n"
+        "threads) stays close to the wall time of an idle machine. Load now: "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores."
+    )
+    if "--speed" in sys.argv:
+        return
+    console.print(comparison_table())
     table = Table(title="lumiform metrology validation: ISO 25178-2 parameters, ISO 16610 filters")
     table.add_column("parameter")
     table.add_column("surface")
@@ -351,4 +597,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import json
+    import sys
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--worker":
+        print(json.dumps(speed_worker(sys.argv[2])))
+    else:
+        main()
