@@ -26,8 +26,8 @@ RigOption = Annotated[
     Path | None,
     typer.Option(
         "--rig",
-        help="Write the calibration into this rig file ([calibration.*], the old one kept in "
-        "[[history]]). Example: --rig rig.toml",
+        help="Write the calibration into this rig file (\\[calibration.*], the old one kept in "
+        "\\[\\[history]]). Example: --rig rig.toml",
     ),
 ]
 RigRequired = Annotated[
@@ -52,6 +52,7 @@ def _report(outcome) -> None:
     out_console.print(
         f"{verb} [calibration.{outcome.kind}] ({outcome.sha256[:19]}…): {outcome.method}",
         highlight=False,
+        markup=False,
     )
 
 

@@ -40,7 +40,7 @@ def _dump(payload: object) -> None:
 def rig_init(
     rig: RigArg,
     name: Annotated[
-        str, typer.Option("--name", help="[rig] name. Example: --name 'line 3'")
+        str, typer.Option("--name", help="The rig's name (\\[rig] name). Example: --name 'line 3'")
     ] = "simulated station",
 ) -> None:
     """Write a starter rig file: the simulated photometric-stereo station.
@@ -104,7 +104,9 @@ def rig_show(
             )
         out_console.print(view)
         if status.history:
-            out_console.print(f"{len(status.history)} earlier calibration(s) in [[history]]")
+            out_console.print(
+                f"{len(status.history)} earlier calibration(s) in [[history]]", markup=False
+            )
         for line in status.problems:
             err_console.print(f"[yellow]warning:[/] {line}", highlight=False)
     missing = [c for c in status.calibrations if c.problem == "missing"]
