@@ -91,6 +91,15 @@ def test_update_keeps_comments_and_history_and_refuses_bad_values(tmp_path):
     assert rig.read_text() == text  # nothing written
 
 
+def test_rig_show_names_the_tables(tmp_path, capsys):
+    rig = write_rig_template(tmp_path / "rig.toml", **SMALL)
+    update_calibration(rig, "reference_plane", {"pixel_size_mm": [0.3, 0.3]})
+    update_calibration(rig, "reference_plane", {"pixel_size_mm": [0.31, 0.3]})
+    assert main(["rig", "show", str(rig)]) == 2  # the lights are missing
+    out = capsys.readouterr().out
+    assert "1 earlier calibration(s) in [[history]]" in out  # not eaten as markup
+
+
 def test_bad_calibration_table_names_line_and_key():
     text = (
         "[calibration.reference_plane]\n"
