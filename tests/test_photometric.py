@@ -208,7 +208,7 @@ def test_mask_shape():
 
 def test_unknown_method_lists_valid():
     with pytest.raises(
-        InputError, match="one of 'ls', 'robust', 'trimmed', 'specular'; got 'magic'"
+        InputError, match="one of 'ls', 'robust', 'specular', 'trimmed'; got 'magic'"
     ):
         photometric.solve(np.ones((4, 4, 4)), ring_lights(), method="magic")
 
