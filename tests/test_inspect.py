@@ -346,12 +346,12 @@ def test_defects_classified_with_analytic_sizes():
     # volume against the local fit over the region and its walls (2 px = 0.5 mm beyond
     # r = 2.6 mm): the whole paraboloid, π a² h / 2
     assert bump.volume_mm3 == pytest.approx(np.pi * a2 * h / 2, rel=0.01)
-    # area = volume / the mean level of the core (the region r² < r2 eroded by one
-    # pixel, r_c ≈ sqrt(r2) − 0.25): h (1 − r_c² / (2 a²)) over it; within 4 % (the
-    # erosion is by a pixel square, not exactly 0.25 mm in every direction)
-    rc2 = (np.sqrt(r2) - 0.25) ** 2
+    # area = volume / the mean level of the core (the region r² < r2 eroded by two
+    # pixels, r_c ≈ sqrt(r2) − 0.5): h (1 − r_c² / (2 a²)) over it; within 6 % (the
+    # erosion is by a 5 × 5 square, deeper than 0.5 mm along the diagonals)
+    rc2 = (np.sqrt(r2) - 0.5) ** 2
     level = h * (1 - rc2 / (2 * a2))
-    assert bump.area_mm2 == pytest.approx(np.pi * a2 * h / 2 / level, rel=0.04)
+    assert bump.area_mm2 == pytest.approx(np.pi * a2 * h / 2 / level, rel=0.06)
     assert bump.max_depth_mm == pytest.approx(h, rel=0.01)
     assert bump.depth_mm == pytest.approx(h, rel=0.01)  # pointed: the peak (no noise)
     crack = by_kind["crack"]  # 15 × 0.6 mm groove at 30°
@@ -359,9 +359,9 @@ def test_defects_classified_with_analytic_sizes():
     assert crack.width_mm == pytest.approx(0.6, rel=0.35)
     assert crack.area_mm2 == pytest.approx(truth["groove"].sum() * 0.0625)
     missing = by_kind["missing"]  # corner square [15, 25]²: volume ∫∫ (25 − max(x, y)) = 333.3
-    # area = volume / the mean of the core (eroded by a pixel, so a little deeper than
-    # the mean over the corner, 10/3): within 3 %
-    assert missing.area_mm2 == pytest.approx(100.0, rel=0.03)
+    # area = volume / the mean of the core (eroded by two pixels, so a little deeper
+    # than the mean over the corner, 10/3): within 6 %
+    assert missing.area_mm2 == pytest.approx(100.0, rel=0.06)
     assert missing.volume_mm3 == pytest.approx(1000.0 / 3.0, rel=0.01)
     assert missing.bbox_mm == pytest.approx((15.0, 15.0, 25.0, 25.0), abs=0.26)
 

@@ -27,9 +27,11 @@ defect; half the change from the plane's fit to the quadratic's over the
 region is the uncertainty of that form. Then
 
 * **depth** = the mean of ``d`` over the region's core (the region eroded by
-  one pixel): the level of the defect's bottom, unbiased for a flat-bottomed
+  two pixels, or one where two leave less than a third of it): the level of
+  the defect's bottom, unbiased for a flat-bottomed
   defect, where the largest |deviation| is biased up by the noise; for a thin
-  region (the core under a third of it: a scratch two or three pixels wide)
+  region (even the one-pixel core under a third of it: a scratch two or three
+  pixels wide)
   the mean of each pixel's deepest neighbour in the region (its bottom line,
   which the resampling of the alignment blurs into the walls); for a
   pointed defect the largest ``d`` less ``(sqrt(2 ln n) + 1) σ`` (more than
@@ -42,9 +44,12 @@ region is the uncertainty of that form. Then
 * **max depth** = the largest ``d`` in the region; peak deviation its signed value;
 * the standard uncertainties of depth and area (``depth_sigma_mm``,
   ``area_sigma_mm2``) from the ring's robust spread ``σ`` (1.4826 × the median
-  absolute residual) and the form's: ``σ² (1/n_core + 1/n_ring) + u_form²``
-  for the depth, and for the area the noise of the volume, of the level and of
-  the fit, propagated through ``volume / level``.
+  absolute residual, times ``sqrt((1 + 2ρ_x)(1 + 2ρ_y))`` for the lag-one
+  correlations ``ρ`` of the ring's residuals, which the alignment's resampling
+  brings), the fit's covariance and the form's: ``σ²/n_core + var(fit over the
+  core) + u_form²`` for the depth, and for the area the noise of the volume, of
+  the level and of the fit (which moves both together), propagated through
+  ``volume / level``.
 
 A rule decides with these uncertainties (:func:`lumiform.inspect.judge`, the
 recipe's ``guard_band``, after ISO 14253-1): a defect whose measured size is
@@ -371,26 +376,41 @@ class _Local:
         rows, cols = np.nonzero(ring)
         base = np.zeros_like(z)
         sigma, u_form, n_ring = 0.0, 0.0, rows.size
+        fit: tuple[np.ndarray, np.ndarray] | None = None  # the fit's covariance and terms
         if n_ring >= 3:
             rr, cc = np.indices(z.shape)
             centre = rows.mean(), cols.mean()
-            plane, sigma, n_ring = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, False)
+            plane, sigma, n_ring, fit = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, False)
             base = plane
             if n_ring >= _MIN_RING_QUADRATIC:
                 # the surroundings' curvature (form the reference does not hold, smooth
                 # noise) from a quadratic over the ring, which surrounds the region; the
                 # change from the plane is the uncertainty of the form
-                quad, sigma_q, n_q = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, True)
+                quad, sigma_q, n_q, fit_q = _ring_fit(
+                    z[rows, cols], rows, cols, centre, rr, cc, True
+                )
                 inner = region.view(bool) & valid
                 u_form = 0.5 * abs(float((quad - plane)[inner].mean())) if inner.any() else 0.0
-                base, sigma, n_ring = quad, sigma_q, n_q
+                base, sigma, n_ring, fit = quad, sigma_q, n_q, fit_q
         d = sign * (z - base)
+        # the noise of neighbouring pixels is correlated (the alignment's resampling
+        # averages neighbours): a mean over n pixels varies by σ² F / n, not σ² / n
+        sigma *= np.sqrt(_correlation_factor(np.where(ring, z - base, np.nan)))
         inside_full = region.view(bool) & valid
-        core = cv2.erode(region, _SQUARE, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-        core = core.view(bool) & valid
-        values = d[core]
         n_region = int(inside_full.sum())
+        # the core: two pixels in from the region's edge where that leaves a third of it
+        # (a wall pixel partly covered and then resampled reaches two pixels in), else one
+        values, level_mask = d[:0], inside_full
+        for depth_px in (2, 1):
+            core = cv2.erode(
+                region, _SQUARE, iterations=depth_px, borderType=cv2.BORDER_CONSTANT, borderValue=0
+            )
+            level_mask = core.view(bool) & valid
+            values = d[level_mask]
+            if values.size >= n_region / 3:
+                break
         if values.size < n_region / 3:
+            level_mask = inside_full
             # thin (a scratch two or three pixels wide): each pixel's deepest neighbour
             # within the region, its bottom line, which resampling the map blurs into
             # the walls' pixels
@@ -408,23 +428,49 @@ class _Local:
         n_walls = int(walls.sum())
         # the noise of the walls' pixels is summed as it is (clipped, it would bias up)
         volume = max(float(d[walls].sum() * pixel_area), 0.0)
+        # the fit's error e(x) = t(x)ᵀ δc, δc of covariance σ² C: its mean over the level's
+        # pixels (m) and its sum over the walls (w) move the level and the volume together
+        if fit is not None:
+            cov, terms = fit
+            m = terms[:, level_mask].mean(axis=1)
+            w = terms[:, walls].sum(axis=1)
+        else:
+            cov, m, w = np.zeros((1, 1)), np.zeros(1), np.zeros(1)
+        var_level_fit = sigma**2 * float(m @ cov @ m)
+        depth_sigma = float(np.sqrt(sigma**2 / n_depth + var_level_fit + u_form**2))
         if level > 0:
             area = volume / level
-            u_volume = sigma * np.sqrt(n_walls) * pixel_area
-            u_depth = sigma / np.sqrt(n_depth)
-            u_base = np.hypot(sigma / np.sqrt(max(n_ring, 1)), u_form)
-            area_sigma = float(
-                np.sqrt(
-                    u_volume**2
-                    + (area * u_depth) ** 2
-                    + ((n_walls * pixel_area - area) * u_base) ** 2
-                )
-                / level
+            g = pixel_area * w - area * m
+            var_area = (
+                sigma**2 * (n_walls * pixel_area**2 + area**2 / n_depth)
+                + sigma**2 * float(g @ cov @ g)
+                + ((n_walls * pixel_area - area) * u_form) ** 2
             )
+            area_sigma = float(np.sqrt(var_area) / level)
         else:  # a region that does not stand out of its surroundings
             area, area_sigma = float(inside_full.sum() * pixel_area), 0.0
-        depth_sigma = float(np.sqrt(sigma**2 * (1.0 / n_depth + 1.0 / max(n_ring, 1)) + u_form**2))
         return _Size(area, area_sigma, depth, depth_sigma, max_depth, volume)
+
+
+def _correlation_factor(res: np.ndarray) -> float:
+    """``F = (1 + 2ρ_x)(1 + 2ρ_y)`` from the lag-one correlations of `res` (NaN: unused).
+
+    The variance of a mean over a patch of pixels whose noise is correlated with its
+    neighbours' only (as after bilinear resampling), relative to independent pixels;
+    at least 1.
+    """
+
+    def rho(a: np.ndarray, b: np.ndarray) -> float:
+        both = np.isfinite(a) & np.isfinite(b)
+        if both.sum() < 8:
+            return 0.0
+        a, b = a[both], b[both]
+        den = np.sqrt(float((a * a).sum() * (b * b).sum()))
+        return float((a * b).sum()) / den if den > 0 else 0.0
+
+    rx = rho(res[:, 1:], res[:, :-1])
+    ry = rho(res[1:, :], res[:-1, :])
+    return max((1.0 + 2.0 * max(rx, 0.0)) * (1.0 + 2.0 * max(ry, 0.0)), 1.0)
 
 
 def _ring_fit(
@@ -435,11 +481,13 @@ def _ring_fit(
     rr: np.ndarray,
     cc: np.ndarray,
     quadratic: bool,
-) -> tuple[np.ndarray, float, int]:
+) -> tuple[np.ndarray, float, int, tuple[np.ndarray, np.ndarray]]:
     """A plane (or quadratic) fitted to the ring, then again without its outliers.
 
     Outliers: residuals beyond 3 robust spreads. Returns the fit's values on the window
-    (`rr`, `cc`), the spread and the pixels kept.
+    (`rr`, `cc`), the spread, the pixels kept, and ``(C, terms)``: ``(DᵀD)⁻¹`` of the
+    kept rows (the coefficients' covariance is ``σ² C``) and the fit's terms on the
+    window, shape (P, h, w).
     """
 
     def terms(r: np.ndarray, c: np.ndarray) -> list[np.ndarray]:
@@ -456,11 +504,10 @@ def _ring_fit(
         sigma = 1.4826 * float(np.median(np.abs(res[keep])))
         if sigma > 0 and (np.abs(res) <= 3.0 * sigma).sum() >= design.shape[1]:
             keep = np.abs(res) <= 3.0 * sigma
-    fitted = sum(
-        k * t
-        for k, t in zip(coef, terms(rr.astype(np.float64), cc.astype(np.float64)), strict=True)
-    )
-    return np.asarray(fitted), sigma, int(keep.sum())
+    window = np.stack(terms(rr.astype(np.float64), cc.astype(np.float64)))
+    kept = design[keep]
+    cov = np.linalg.pinv(kept.T @ kept)
+    return np.tensordot(coef, window, axes=1), sigma, int(keep.sum()), (cov, window)
 
 
 def _moments(xs: np.ndarray, ys: np.ndarray, pixel_size_mm: tuple[float, float]) -> np.ndarray:
