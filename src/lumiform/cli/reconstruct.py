@@ -21,7 +21,9 @@ reconstruct_app = typer.Typer(help="Reconstruct a height map from a scan.", no_a
 def reconstruct_ps(
     scan_dir: Annotated[Path, typer.Argument(help="Scan folder (scan.toml + images).")],
     out: Annotated[Path, typer.Option("--out", help="Output folder to write.")],
-    method: Annotated[str, typer.Option(help="Photometric solver: ls, robust, trimmed.")] = "ls",
+    method: Annotated[
+        str, typer.Option(help="Photometric solver: ls, robust, trimmed, specular (K >= 6).")
+    ] = "ls",
     integrator: Annotated[
         str, typer.Option(help="Normal integration: dct, poisson, fft.")
     ] = "dct",

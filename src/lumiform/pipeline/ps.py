@@ -127,7 +127,7 @@ def reconstruct_ps(
         light directions.
     method : str
         Photometric-stereo solver of :func:`lumiform.photometric.solve`
-        (``"ls"``, ``"robust"``, ``"trimmed"``).
+        (``"ls"``, ``"robust"``, ``"trimmed"``, ``"specular"``).
     integration : str
         Normal-integration method of :func:`lumiform.integrate.integrate_normals`.
     pixel_size_mm : tuple of float, optional
