@@ -378,7 +378,8 @@ class _Local:
         sigma, u_form, n_ring = 0.0, 0.0, rows.size
         fit: tuple[np.ndarray, np.ndarray] | None = None  # the fit's covariance and terms
         if n_ring >= 3:
-            rr, cc = np.indices(z.shape)
+            grid = np.indices(z.shape)
+            rr, cc = grid[0], grid[1]
             centre = rows.mean(), cols.mean()
             plane, sigma, n_ring, fit = _ring_fit(z[rows, cols], rows, cols, centre, rr, cc, False)
             base = plane
@@ -432,15 +433,15 @@ class _Local:
         # pixels (m) and its sum over the walls (w) move the level and the volume together
         if fit is not None:
             cov, terms = fit
-            m = terms[:, level_mask].mean(axis=1)
+            at_level = terms[:, level_mask].mean(axis=1)
             w = terms[:, walls].sum(axis=1)
         else:
-            cov, m, w = np.zeros((1, 1)), np.zeros(1), np.zeros(1)
-        var_level_fit = sigma**2 * float(m @ cov @ m)
+            cov, at_level, w = np.zeros((1, 1)), np.zeros(1), np.zeros(1)
+        var_level_fit = sigma**2 * float(at_level @ cov @ at_level)
         depth_sigma = float(np.sqrt(sigma**2 / n_depth + var_level_fit + u_form**2))
         if level > 0:
             area = volume / level
-            g = pixel_area * w - area * m
+            g = pixel_area * w - area * at_level
             var_area = (
                 sigma**2 * (n_walls * pixel_area**2 + area**2 / n_depth)
                 + sigma**2 * float(g @ cov @ g)
