@@ -417,7 +417,11 @@ class _Local:
             # the walls' pixels
             deepest = cv2.dilate(np.where(inside_full, d, -np.inf).astype(np.float64), _SQUARE)
             values = deepest[inside_full]
-        n_depth = values.size
+            # a pixel's deepest neighbour is also its neighbours': about a third of the
+            # values are independent (a line three pixels wide)
+            n_depth = max(values.size // 3, 1)
+        else:
+            n_depth = values.size
         max_depth = float(d[inside_full].max())
         # a pointed defect (no flat bottom): its largest deviation less what the noise
         # can lift the largest of the region's n values by (sqrt(2 ln n) + 1 spreads,

@@ -259,7 +259,7 @@ class MeasurementSpec:
 #: Standard uncertainties by which a defect's measured area and depth may fall short of a
 #: rule's limits and still count (ISO 14253-1: a defect is only accepted as smaller than
 #: the limit when the measurement shows it; at 2, a defect exactly at the limits counts
-#: with a probability of about 98 %).
+#: with a probability of about 95 %: 98 % for each of area and depth).
 DEFAULT_GUARD_BAND = 2.0
 
 
