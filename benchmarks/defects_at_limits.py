@@ -1,7 +1,7 @@
 """Defects at exactly the rule's limits, and near the part's base edge (issue 18).
 
 Run with ``.venv/bin/python benchmarks/defects_at_limits.py [--good N] [--ps-good N]
-[--heightmaps-only | --ps-only]`` (nothing is stored; seeded; about 10 min on a quiet
+[--heightmaps-only | --ps-only]`` (nothing is stored; seeded; 14 + 8 min on the loaded
 2-core machine). Two tracks, one table each, the issue's "today" numbers
 beside this run's:
 
