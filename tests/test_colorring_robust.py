@@ -27,6 +27,12 @@ from lumiform.colorring import (
     refine_directions,
 )
 from lumiform.colorring.reconstruct import _vote_signs
+from lumiform.colorring.table import (
+    build_azimuth_table,
+    build_ring_table,
+    invert_table,
+    invert_table_azimuth,
+)
 from lumiform.errors import InputError
 from lumiform.sim.colorring import ColorRingLight, render_color_ring
 from lumiform.sim.parts import (
@@ -120,7 +126,9 @@ def test_poisson_height_on_true_tilt_of_a_faceted_part():
 @pytest.mark.parametrize(
     ("part", "chosen", "tol"),
     [
-        (PYRAMID, "eikonal-convex", 1.5),
+        # 0.2 mm pixels: the crease's integration error dominates (the radial model's
+        # low tilt on the faces offset it: 1.45 %); 1024 x 768 in benchmarks/color_ring.py
+        (PYRAMID, "eikonal-convex", 1.7),
         (SLOT, "eikonal-concave", 6.0),  # 45° walls 6 px wide: measured 4.6 %
         (RadialRipple(7.0, 1.0), "poisson", 1.0),
         (SphereCap(10.0, 2.5), None, 0.6),
@@ -137,6 +145,40 @@ def test_auto_integration_suits_the_part(part, chosen, tol):
         "eikonal-concave-refined",
     }
     assert _rms_pct(rec.height_mm, truth) < tol
+
+
+def test_azimuth_table_inverts_the_3d_model():
+    rng = np.random.default_rng(3)
+    n = 2000
+    h, rho = rng.uniform(-3, 4, n), rng.uniform(0, 15, n)
+    tau, psi = np.radians(rng.uniform(0, 60, n)), rng.uniform(-np.pi, np.pi, n)
+    unit = RIG.with_gains((1.0, 1.0, 1.0))
+    g = forward_model_3d(h, tau, psi, rho, rig=unit)
+    table = build_ring_table(RIG, rho_max_mm=15.1)
+    az = build_azimuth_table(RIG, rho_max_mm=15.1)
+    start = tau + np.radians(rng.uniform(-5, 5, n))
+    t, _ = invert_table_azimuth(g, rho, h, psi, start, table=table, correction=az)
+    err = np.abs(np.degrees(t - tau))
+    # measured 0.008 deg median, 0.105 deg 99th percentile (the coarse grid's interpolation)
+    assert np.median(err) < 0.02 and np.percentile(err, 99) < 0.2
+    radial, _, _ = invert_table(g, rho, h, table=table)  # the radial model, same pixels
+    assert np.percentile(np.abs(np.degrees(np.abs(radial) - tau)), 99) > 1.0
+
+
+@pytest.mark.slow
+def test_azimuth_pass_removes_the_low_reading_on_faces():
+    # the pyramid's faces are off the radial plane: the radial model reads them low
+    img, truth = _render(PYRAMID, seed=3)
+    tilt_true = np.arccos(truth.normals[..., 2])
+    bias = {}
+    for azimuth in (True, False):
+        rec = reconstruct_ring(
+            img, calibration=_cal(), pixel_size_mm=PIX, footprint=truth.mask, azimuth=azimuth
+        )
+        steep = truth.mask & rec.valid & (tilt_true > np.radians(5.0))
+        bias[azimuth] = float(np.mean(np.degrees(np.abs(rec.tilt) - tilt_true)[steep]))
+    # measured -0.03 deg with the azimuth, -0.21 deg without
+    assert abs(bias[True]) < 0.1 < -bias[False]
 
 
 def test_sign_vote_outvotes_a_cluster_of_wrong_signs():
@@ -176,9 +218,10 @@ def test_gain_drift_is_removed_by_the_base_plane():
     kw = dict(calibration=drifted, pixel_size_mm=PIX, footprint=truth.mask)
     fixed = reconstruct_ring(img, refit_gains=False, **kw)
     refit = reconstruct_ring(img, **kw)
-    # measured 2.8 % with the drifted gains as they are, at 0.2 mm pixels
+    # measured 2.8 % with the drifted gains as they are, 1.51 % re-fitted, at 0.2 mm
+    # pixels (the crease's integration error, as in test_auto_integration_suits_the_part)
     assert _rms_pct(fixed.height_mm, truth) > 2.0
-    assert _rms_pct(refit.height_mm, truth) < 1.5
+    assert _rms_pct(refit.height_mm, truth) < 1.7
     assert np.allclose(refit.gains, RIG.gains, rtol=0.01)
 
 

@@ -55,20 +55,20 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from lumiform._checks import check_choice, check_mask, check_positive
+from lumiform._checks import check_choice, check_mask
 from lumiform._grid import grid_mm
 from lumiform.colorring.calibration import RingCalibration
-from lumiform.colorring.height import height_from_tilt, refine_directions
-from lumiform.colorring.model import (
-    ColorRingRig,
-    _arrays,
-    _check_image,
-    _radius_map,
-    forward_model,
-    forward_model_3d,
-)
+from lumiform.colorring.height import _surface_gradient, height_from_tilt, refine_directions
+from lumiform.colorring.model import _arrays, _check_image, _radius_map, forward_model_3d
+from lumiform.colorring.outline import PartOutline, base_gains, part_footprint, part_outline
 from lumiform.colorring.solvers import solve_fast, solve_pixel
-from lumiform.colorring.table import build_ring_table, invert_table
+from lumiform.colorring.table import (
+    _invert,
+    build_azimuth_table,
+    build_ring_table,
+    invert_table,
+    invert_table_azimuth,
+)
 from lumiform.errors import CalibrationError, InputError
 
 __all__ = [
@@ -139,183 +139,6 @@ class RingReconstruction:
     outline_s: float = 0.0
 
 
-def part_footprint(
-    tilt: np.ndarray, valid: np.ndarray, /, *, threshold_deg: float = 3.0, min_px: int = 50
-) -> np.ndarray:
-    """The part's footprint from its tilt field: where the surface is not flat base.
-
-    ``|θ|`` (invalid pixels count as tilted), median-filtered over 5 × 5 px,
-    above `threshold_deg`; opened, holes filled (a flat top or floor inside
-    the contour belongs to the part), components under `min_px` pixels
-    dropped. The median of the 25 values exceeds the threshold exactly when
-    at least 13 of them do, so the filter is a box count of the thresholded
-    map (5 × faster than a median filter at 1024 × 768, same result).
-
-    Examples
-    --------
-    A ring of 0.3 rad tilt around a flat top: the footprint is the whole disc.
-
-    >>> r = np.hypot(*(np.indices((21, 21)) - 10))
-    >>> t = np.where((r < 8) & (r > 3), 0.3, 0.0)
-    >>> bool(part_footprint(t, np.ones((21, 21), bool))[r < 7].all())
-    True
-    """
-    thr = np.radians(check_positive(threshold_deg, "threshold_deg"))
-    mag = np.where(valid & np.isfinite(tilt), np.abs(np.nan_to_num(tilt)), np.pi / 2)
-    count = ndimage.uniform_filter((mag > thr).astype(np.float32), size=5, mode="reflect")
-    tilted = count * 25.0 > 12.5  # at least 13 of 25: the median is above
-    return _clean_mask(tilted, min_px)
-
-
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
-    """``scipy.ndimage.binary_fill_holes`` by one labelling.
-
-    The background components (4-connected, as scipy's) that do not touch the
-    image border are holes: 8 × faster at 1024 × 768 than the iterated dilation.
-    """
-    labels, n = ndimage.label(~mask)
-    if n == 0:
-        return mask.copy()
-    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    outside = np.zeros(n + 1, bool)
-    outside[np.unique(edge)] = True
-    outside[0] = False
-    return mask | ~outside[labels] & (labels > 0)
-
-
-def _clean_mask(mask: np.ndarray, min_px: int) -> np.ndarray:
-    opened = ndimage.binary_opening(mask, iterations=1)
-    filled = _fill_holes(opened)
-    labels, n = ndimage.label(filled)
-    if n == 0:
-        return filled
-    sizes = np.bincount(labels.ravel())
-    keep = sizes >= int(min_px)
-    keep[0] = False
-    return keep[labels]
-
-
-@dataclass(frozen=True)
-class PartOutline:
-    """Output of :func:`part_outline`.
-
-    Attributes
-    ----------
-    mask : numpy.ndarray of bool, shape (H, W)
-        The part: pixels whose colour is not the flat base's (holes filled).
-    gains : tuple of 3 float
-        Gains of the robust fit of the base (the outline is found with them).
-    base_fraction : float
-        Fraction of the field that fits the flat base.
-    """
-
-    mask: np.ndarray
-    gains: tuple[float, float, float]
-    base_fraction: float
-
-
-def _base_signal(rho: np.ndarray, rig: Any, nodes: int = 256) -> np.ndarray:
-    """Unit-gain signals of the flat base (h = 0, θ = 0), interpolated along ρ."""
-    unit = rig.with_gains((1.0, 1.0, 1.0))
-    r = np.linspace(0.0, float(rho.max()) + 1e-6, nodes)
-    zero = np.zeros(r.shape)
-    u = forward_model(zero, zero, r, rig=unit)
-    return np.stack([np.interp(rho, r, u[:, c]) for c in range(3)], axis=-1)
-
-
-def _robust_gains(
-    G: np.ndarray, u: np.ndarray, g0: np.ndarray, iterations: int = 8
-) -> tuple[np.ndarray, float]:
-    """Gains of the flat base by iteratively reweighted least squares.
-
-    Tukey's biweight on the per-pixel squared misfit, cut at 25 σ²: the part's
-    pixels are the outliers (Holland & Welsch 1977).
-    """
-    g = g0.astype(np.float64)
-    w = np.ones(G.shape[0])
-    sig2 = 1e-12
-    for _ in range(iterations):
-        e = np.sum((G - g * u) ** 2, axis=1)
-        inl = w > 0
-        sig2 = max(float(np.median(e[inl])) / 2.366 if inl.any() else 1e-12, 1e-12)
-        cut = 25.0 * sig2
-        w = np.where(e < cut, (1.0 - e / cut) ** 2, 0.0)
-        if w.sum() < 10:
-            break
-        g = np.sum(w[:, None] * G * u, axis=0) / np.sum(w[:, None] * u * u, axis=0)
-    return g, sig2
-
-
-def part_outline(
-    image: Any,
-    /,
-    *,
-    rig: ColorRingRig,
-    pixel_size_mm: tuple[float, float],
-    min_px: int = 50,
-    sample_px: int = 20000,
-) -> PartOutline:
-    """The part's outline from the colour: where the image is not the flat base's.
-
-    The base plane around a part is flat at h = 0, so its colour is the ring
-    model's at tilt 0 (:func:`lumiform.colorring.model.forward_model`) times the
-    gains. The gains are fitted robustly (:func:`_robust_gains`, Tukey's
-    biweight) on a subsample of the whole unmixed image, so a drift of the
-    lamps does not make the base look tilted; a pixel belongs to the part
-    where its squared misfit exceeds 25 σ² (three channels: p ≈ 1e-5 for
-    noise), after a 5 × 5 majority vote, an opening, holes filled and
-    components under `min_px` dropped.
-
-    Near the axis a small tilt barely changes the colour (the model is even in
-    θ there), but a part's contour is where its flank meets the base, well
-    off the axis, and the inside is filled.
-
-    Parameters
-    ----------
-    image : array_like, shape (H, W, 3)
-        Linear colour capture (fractions of full scale).
-    rig : ColorRingRig
-        Calibrated rig (crosstalk, geometry; its gains start the fit).
-    pixel_size_mm : tuple of float
-    min_px : int
-        Smallest part component kept.
-    sample_px : int
-        Pixels used for the gain fit (evenly subsampled).
-
-    Returns
-    -------
-    PartOutline
-
-    Examples
-    --------
-    >>> from lumiform._grid import grid_mm
-    >>> rig = ColorRingRig()
-    >>> x, y = grid_mm((60, 80), (0.25, 0.25))
-    >>> r = np.hypot(x, y)
-    >>> cone = r < 5.0
-    >>> img = forward_model(np.where(cone, (5 - r) * 0.4, 0.0), np.where(cone, 0.38, 0.0),
-    ...                     r, rig=rig)
-    >>> out = part_outline(img, rig=rig, pixel_size_mm=(0.25, 0.25))
-    >>> int((out.mask ^ cone).sum())
-    0
-    """
-    img = _check_image(image)
-    shape = (img.shape[0], img.shape[1])
-    rho = _radius_map(shape, pixel_size_mm, rig)
-    unmixed = rig.unmix(img)
-    u = _base_signal(rho, rig)
-    flat_g, flat_u = unmixed.reshape(-1, 3), u.reshape(-1, 3)
-    n = flat_g.shape[0]
-    idx = np.linspace(0, n - 1, min(int(sample_px), n)).astype(np.int64)
-    _, _, g0 = _arrays(rig)
-    g, sig2 = _robust_gains(flat_g[idx], flat_u[idx], g0)
-    e = np.sum((unmixed - g * u) ** 2, axis=-1)
-    differs = e > 25.0 * sig2
-    vote = ndimage.uniform_filter(differs.astype(np.float32), size=5, mode="reflect")
-    mask = _clean_mask(vote > 0.5, min_px)
-    return PartOutline(mask, (float(g[0]), float(g[1]), float(g[2])), float(np.mean(~differs)))
-
-
 def _fill_invalid(tilt: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Nearest valid tilt at invalid pixels (a bridge for the integration)."""
     if valid.all() or not valid.any():
@@ -335,22 +158,6 @@ def _check_saturation(img: np.ndarray, saturation: float, where: np.ndarray) -> 
             "pixels: reduce the exposure or that ring's power and capture again (saturated "
             "pixels carry no tilt)."
         )
-
-
-def _cost_flat(obs: np.ndarray, rho: np.ndarray, height: np.ndarray, table: Any) -> np.ndarray:
-    """Misfit of a flat surface (θ = 0, interpolated in the table)."""
-    v = table.values
-    k = round(-table.tilt_start / table.tilt_step)
-    pr = rho / table.rho_step_mm
-    ir = np.clip(pr.astype(np.int64), 0, v.shape[0] - 2)
-    wr = np.clip(pr - ir, 0.0, 1.0)[:, None]
-    ph = (height - table.height_start_mm) / table.height_step_mm
-    ih = np.clip(np.floor(ph).astype(np.int64), 0, v.shape[1] - 2)
-    wh = np.clip(ph - ih, 0.0, 1.0)[:, None]
-    g = (1 - wr) * ((1 - wh) * v[ir, ih, k] + wh * v[ir, ih + 1, k]) + wr * (
-        (1 - wh) * v[ir + 1, ih, k] + wh * v[ir + 1, ih + 1, k]
-    )
-    return np.sum((g - obs) ** 2, axis=1)
 
 
 def _vote_signs(
@@ -381,38 +188,6 @@ def _vote_signs(
     _, (ri, ci) = ndimage.distance_transform_edt(~sure, return_indices=True)
     sign = np.sign(total[ri, ci])
     return np.where(np.isfinite(tilt), np.abs(tilt) * sign, tilt)
-
-
-def _base_gains(
-    unmixed: np.ndarray,
-    rho: np.ndarray,
-    base: np.ndarray,
-    rig: Any,
-    max_residual: float,
-    n_max: int = 20000,
-) -> tuple[tuple[float, float, float], str]:
-    """``g_c = Σ G u / Σ u²`` over the base plane (flat, h = 0) around the part.
-
-    Returns the gains and "" when plausible, else the calibrated gains and why not:
-    a gain more than 25 % from the calibration's, or a base that does not fit a flat
-    diffuse plane (RMS misfit above `max_residual`, as on a mirror-like base).
-    """
-    idx = np.flatnonzero(base)
-    idx = idx[np.linspace(0, idx.size - 1, min(n_max, idx.size)).astype(np.int64)]
-    G = unmixed.reshape(-1, 3)[idx]
-    u = _base_signal(rho.ravel()[idx], rig)
-    g = np.sum(G * u, axis=0) / np.sum(u * u, axis=0)
-    _, _, g_cal = _arrays(rig)
-    rms = np.sqrt(np.median(np.mean((G - g * u) ** 2, axis=1))) / float(np.mean(g_cal))
-    trio = (float(g[0]), float(g[1]), float(g[2]))
-    if not np.all(np.abs(g / g_cal - 1.0) < 0.25):
-        return rig.gains, f"the base plane gives gains {np.round(g, 4).tolist()}, more than 25 % "
-    if rms > max_residual:
-        return (
-            rig.gains,
-            f"the base plane does not fit a flat diffuse plane ({100 * rms:.2g} % RMS) ",
-        )
-    return trio, ""
 
 
 def _base_offset(
@@ -476,23 +251,32 @@ def _image_misfit(
 def _candidates(
     field: np.ndarray, fp: np.ndarray, px: tuple[float, float], which: tuple[str, ...]
 ) -> dict[str, np.ndarray]:
+    """The height steps in `which` from one tilt field.
+
+    The eikonal solution sinking from the contour is the rising one negated, and so
+    is its direction iteration (the field along the negated gradient, a linear
+    solve): one eikonal solve and one iteration serve both senses.
+    """
     out: dict[str, np.ndarray] = {}
-    plain: dict[str, np.ndarray] = {}
+    convex: dict[bool, np.ndarray] = {}
     for name in which:
         if name == "poisson":
             out[name] = height_from_tilt(field, mask=fp, pixel_size_mm=px, method="poisson")
         elif name == "polar":
             out[name] = height_from_tilt(field, mask=fp, pixel_size_mm=px)
         else:  # "eikonal-<sense>" or "eikonal-<sense>-refined"
-            sense = name.split("-")[1]
-            if sense not in plain:
-                plain[sense] = height_from_tilt(
-                    field, mask=fp, pixel_size_mm=px, method="eikonal", sense=sense
-                )
-            z = plain[sense]
-            if name.endswith("-refined"):
-                z = refine_directions(z, field, mask=fp, pixel_size_mm=px, iterations=1)
-            out[name] = z
+            refined = name.endswith("-refined")
+            if refined not in convex:
+                if False not in convex:
+                    convex[False] = height_from_tilt(
+                        field, mask=fp, pixel_size_mm=px, method="eikonal"
+                    )
+                if refined:
+                    convex[True] = refine_directions(
+                        convex[False], field, mask=fp, pixel_size_mm=px, iterations=1
+                    )
+            z = convex[refined]
+            out[name] = z if name.split("-")[1] == "convex" else -z
     return out
 
 
@@ -542,6 +326,169 @@ def _steps_for(integration: str, sense: str | None) -> tuple[str, ...]:
     return (integration,)
 
 
+#: Margin of the working window around the solved pixels: wider than every filter
+#: reaching into them (the 1.5 px colour average, 6 px; the 2 px sign vote, 8 px).
+_MARGIN_PX = 16
+
+
+def _axis_window(mask: np.ndarray, margin: int) -> tuple[slice, slice]:
+    """Rows and columns symmetric about the image centre holding `mask` and `margin` px.
+
+    Symmetric, so the optical axis stays the centre of the window and every
+    pixel keeps its radius (the height steps and the model take the axis at the
+    image centre).
+    """
+    out = []
+    for axis, n in ((1, mask.shape[0]), (0, mask.shape[1])):
+        idx = np.flatnonzero(mask.any(axis=axis))
+        if idx.size == 0:
+            out.append(slice(0, n))
+            continue
+        c = (n - 1) / 2.0
+        half = max(c - idx[0], idx[-1] - c)
+        lo = max(int(np.floor(c - half)) - int(margin), 0)
+        out.append(slice(lo, n - lo))
+    return out[0], out[1]
+
+
+def _fast_passes(
+    obs_img: np.ndarray,
+    unmixed: np.ndarray,
+    rho: np.ndarray,
+    fp: np.ndarray,
+    region: np.ndarray,
+    first: np.ndarray,
+    lit: np.ndarray,
+    rig: Any,
+    px: tuple[float, float],
+    steps: tuple[str, ...],
+    *,
+    passes: int,
+    base_in_view: bool,
+    smooth_px: float,
+    max_residual: float,
+    azimuth: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict[str, float], float, float]:
+    """The table passes of ``solver="fast"`` (module notes); arrays of one window."""
+    shape = fp.shape
+    t0 = time.perf_counter()
+    _, _, gains = _arrays(rig)
+    smooth = ndimage.gaussian_filter(unmixed, sigma=(smooth_px, smooth_px, 0)) / gains
+    table = build_ring_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
+    correction = (
+        build_azimuth_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
+        if azimuth and passes > 1
+        else None
+    )
+    t_solve = time.perf_counter() - t0
+    tilt = np.full(shape, np.nan)
+    valid = np.zeros(shape, bool)
+    height = np.zeros(shape)
+    offset = 0.0
+    chosen, scores = steps[0], {}
+    for k in range(passes):
+        t0 = time.perf_counter()
+        usable = (first if k == 0 else region) & lit
+        obs, obs_s, r = obs_img[usable], smooth[usable], rho[usable]
+        if k == 0 and not base_in_view and obs.shape[0]:
+            # no base in view: the level comes from the colour (h = 0 is not known)
+            c, drop = _base_offset(obs, r, table)
+            if drop > 100.0:
+                offset = c
+        # without a base contour the integrated height is relative: the prior stays
+        # at the level found from the colour
+        prior = (height[usable] if k and base_in_view else np.zeros(r.shape)) + offset
+        t, cost, other = invert_table(obs, r, prior, table=table)
+        noise2 = max(float(np.median(cost)) / 1.386, 1e-12) if cost.size else 1e-12
+        # floor: the height prior's error is model error too (2 mm costs ~2e-3)
+        sig2 = max(noise2, 1e-3 if k == 0 else 1e-4)
+        amb = np.abs(other - cost) < 9.0 * sig2
+        ok = (np.sqrt(cost / 3.0) <= max_residual) & (np.abs(t) < np.radians(85.0))
+        use = np.zeros(amb.shape, bool)
+        if smooth_px > 0:
+            # near the axis G is even in θ, so noise biases |θ| up: invert the colour
+            # averaged over the window there (only where it holds one colour)
+            use = amb & (np.sum((obs_s - obs) ** 2, axis=1) < 9.0 * noise2)
+            if use.any():
+                o, ra, pa = obs_s[use], r[use], prior[use]
+                t_amb, c_amb, _, c_flat = _invert(o, ra, pa, table)
+                s2 = noise2 / (4 * np.pi * smooth_px**2)
+                t[use] = np.where(c_flat - c_amb < 4.0 * s2, 0.0, t_amb)
+        if k > 0:  # outside the region (the base) the first pass's tilt stays
+            tilt, valid = np.where(region, np.nan, tilt), valid & ~region
+        valid[usable] = ok
+        tilt[usable] = np.where(ok, t, np.nan)
+        evidence = np.zeros(shape)
+        evidence[usable] = (other - cost) / noise2
+        tilt = _vote_signs(tilt, valid, evidence)
+        if correction is not None and k > 0:
+            _azimuth_pass(
+                tilt, valid, usable, use, t, height, obs, r, prior, px, table, correction,
+                max_residual,
+            )  # fmt: skip
+        t_solve += time.perf_counter() - t0
+        height, name, sc = _height_step(tilt, valid, fp, px, steps, obs_img, rig)
+        if k == 0:
+            chosen, scores, steps = name, sc, (name,)
+        height = height + offset
+    return tilt, valid, height, chosen, scores, offset, t_solve
+
+
+#: Surface slope above which the normal's azimuth is taken from the height map.
+_AZIMUTH_MIN_SLOPE = float(np.tan(np.radians(2.0)))
+
+
+def _azimuth_pass(
+    tilt: np.ndarray,
+    valid: np.ndarray,
+    usable: np.ndarray,
+    smoothed: np.ndarray,
+    t_radial: np.ndarray,
+    height: np.ndarray,
+    obs: np.ndarray,
+    rho: np.ndarray,
+    prior: np.ndarray,
+    px: tuple[float, float],
+    table: Any,
+    correction: Any,
+    max_residual: float,
+) -> None:
+    """Re-invert the tilt's magnitude with the normal's azimuth (in place).
+
+    The radial table reads a wall whose normal is far off the radial plane a
+    degree or more low (a 37° face 90° off the radial plane at 12 mm: −3.7°).
+    The previous pass's height map gives each pixel's normal azimuth; the
+    magnitude is inverted again with the 3-D ring model at that azimuth
+    (:func:`lumiform.colorring.table.invert_table_azimuth`), the sign kept
+    from the vote. Pixels where the surface is nearly flat (< 2°), whose
+    azimuth is not defined, and the averaged-colour pixels near the axis keep
+    the radial reading; the validity follows the new misfit.
+    """
+    gx, gy = _surface_gradient(height, px)
+    steep = np.hypot(gx, gy)[usable] > _AZIMUTH_MIN_SLOPE
+    pick = steep & ~smoothed
+    if not pick.any():
+        return
+    x, y = grid_mm(tilt.shape, px)
+    # the normal (−gx, −gy, 1) against the radial direction: its angle off the radial line
+    psi = np.arctan2(-gy, -gx)[usable][pick] - np.arctan2(y, x)[usable][pick]
+    off = np.abs(np.mod(psi + np.pi, 2 * np.pi) - np.pi)
+    off = np.minimum(off, np.pi - off)
+    voted = tilt[usable][pick]
+    # the side (away from or toward the axis): the vote's where it has a tilt, else the surface's
+    away = np.where(np.isfinite(voted), voted >= 0, np.cos(psi) >= 0)
+    model_psi = np.where(away, off, np.pi - off)
+    tau, cost = invert_table_azimuth(
+        obs[pick], rho[pick], prior[pick], model_psi, np.abs(t_radial[pick]),
+        table=table, correction=correction,
+    )  # fmt: skip
+    ok = (np.sqrt(cost / 3.0) <= max_residual) & (tau < np.radians(85.0))
+    rows, cols = np.nonzero(usable)
+    rr, cc = rows[pick], cols[pick]
+    tilt[rr, cc] = np.where(ok, np.where(away, tau, -tau), np.nan)
+    valid[rr, cc] = ok
+
+
 def reconstruct_ring(
     image: Any,
     /,
@@ -558,6 +505,7 @@ def reconstruct_ring(
     integration: str = "auto",
     sense: str | None = None,
     refit_gains: bool | None = None,
+    azimuth: bool = True,
 ) -> RingReconstruction:
     """Height map of a part centred on the axis from one colour image.
 
@@ -602,6 +550,11 @@ def reconstruct_ring(
         Re-fit the gains on the base plane around the part. None (default):
         when the base is in view (at least 5 % of the field and 500 px outside
         the footprint).
+    azimuth : bool
+        ``solver="fast"``, passes after the first: invert the tilt's magnitude
+        with the normal's azimuth taken from the previous pass's height map
+        (the 3-D ring model, :func:`lumiform.colorring.table.invert_table_azimuth`;
+        faceted parts and pockets). False: the radial model only (as before).
 
     Returns
     -------
@@ -668,8 +621,9 @@ def reconstruct_ring(
         t_outline = time.perf_counter() - t0
     region = ndimage.binary_dilation(fp, iterations=2) if fp.any() else fp
     unmixed = rig.unmix(img)
+    lit = np.all(img < saturation, axis=-1) & np.any(img > dark, axis=-1)
     base = ~ndimage.binary_dilation(fp, iterations=3) if fp.any() else np.ones(shape, bool)
-    base &= np.all(img < saturation, axis=-1) & np.any(img > dark, axis=-1)
+    base &= lit
     base_in_view = int(base.sum()) >= max(500, int(0.05 * base.size))
     refit = base_in_view if refit_gains is None else bool(refit_gains)
     if refit:
@@ -678,7 +632,7 @@ def reconstruct_ring(
                 "`refit_gains=True` needs the base plane in view around the part (at least "
                 f"5 % of the field and 500 px); only {int(base.sum())} px are base."
             )
-        refitted, why = _base_gains(unmixed, rho, base, rig, max_residual)
+        refitted, why = base_gains(unmixed, rho, base, rig, max_residual)
         if why and refit_gains:
             raise InputError(
                 f"`refit_gains=True`: {why}from the calibration's {list(rig.gains)}; keep the "
@@ -688,78 +642,38 @@ def reconstruct_ring(
     # no part found in the field: the first pass covers it (a plane's tilt)
     first = region if fp.any() else np.ones(shape, bool)
     _check_saturation(img, saturation, first)
-    lit = np.all(img < saturation, axis=-1) & np.any(img > dark, axis=-1)
     _, _, gains = _arrays(rig)
     steps = _steps_for(integration, sense)
-    t_solve = 0.0
-    tilt = np.full(shape, np.nan)
-    valid = np.zeros(shape, bool)
-    height = np.zeros(shape)
-    offset = 0.0
-    chosen, scores = steps[0], {}
+    # everything below works on a window symmetric about the axis (the image centre),
+    # so every pixel keeps its radius; outside it the base is flat and unsolved
+    win = _axis_window(first, _MARGIN_PX)
+    wfp, wregion, wfirst, wlit, wrho = (a[win] for a in (fp, region, first, lit, rho))
+    w_obs = unmixed[win] / gains
+    t0 = time.perf_counter()
     if solver == "fast":
-        t0 = time.perf_counter()
-        obs_img = unmixed / gains
-        smooth = ndimage.gaussian_filter(unmixed, sigma=(smooth_px, smooth_px, 0)) / gains
-        table = build_ring_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
-        t_solve += time.perf_counter() - t0
-        for k in range(int(passes)):
-            t0 = time.perf_counter()
-            usable = (first if k == 0 else region) & lit
-            obs, obs_s, r = obs_img[usable], smooth[usable], rho[usable]
-            if k == 0 and not base_in_view and obs.shape[0]:
-                # no base in view: the level comes from the colour (h = 0 is not known)
-                c, drop = _base_offset(obs, r, table)
-                if drop > 100.0:
-                    offset = c
-            # without a base contour the integrated height is relative: the prior stays
-            # at the level found from the colour
-            prior = (height[usable] if k and base_in_view else np.zeros(r.shape)) + offset
-            t, cost, other = invert_table(obs, r, prior, table=table)
-            noise2 = max(float(np.median(cost)) / 1.386, 1e-12) if cost.size else 1e-12
-            # floor: the height prior's error is model error too (2 mm costs ~2e-3)
-            sig2 = max(noise2, 1e-3 if k == 0 else 1e-4)
-            amb = np.abs(other - cost) < 9.0 * sig2
-            ok = (np.sqrt(cost / 3.0) <= max_residual) & (np.abs(t) < np.radians(85.0))
-            if smooth_px > 0:
-                # near the axis G is even in θ, so noise biases |θ| up: invert the colour
-                # averaged over the window there (only where it holds one colour)
-                use = amb & (np.sum((obs_s - obs) ** 2, axis=1) < 9.0 * noise2)
-                if use.any():
-                    o, ra, pa = obs_s[use], r[use], prior[use]
-                    t_amb, c_amb, _ = invert_table(o, ra, pa, table=table)
-                    s2 = noise2 / (4 * np.pi * smooth_px**2)
-                    flat = _cost_flat(o, ra, pa, table) - c_amb < 4.0 * s2
-                    t[use] = np.where(flat, 0.0, t_amb)
-            if k == 0:
-                tilt, valid = np.full(shape, np.nan), np.zeros(shape, bool)
-            else:  # outside the region (the base) the first pass's tilt stays
-                tilt, valid = np.where(region, np.nan, tilt), valid & ~region
-            valid[usable] = ok
-            tilt[usable] = np.where(ok, t, np.nan)
-            evidence = np.zeros(shape)
-            evidence[usable] = (other - cost) / noise2
-            tilt = _vote_signs(tilt, valid, evidence)
-            t_solve += time.perf_counter() - t0
-            height, name, sc = _height_step(tilt, valid, fp, px, steps, obs_img, rig)
-            if k == 0:
-                chosen, scores, steps = name, sc, (name,)
-            height = height + offset
+        w_tilt, w_valid, w_height, chosen, scores, offset, t_solve = _fast_passes(
+            w_obs, unmixed[win], wrho, wfp, wregion, wfirst, wlit, rig, px, steps,
+            passes=int(passes), base_in_view=base_in_view, smooth_px=smooth_px,
+            max_residual=max_residual, azimuth=azimuth,
+        )  # fmt: skip
     else:
-        t0 = time.perf_counter()
         fn = solve_pixel if solver == "pixel" else solve_fast
         res = fn(
-            img,
+            img[win],
             rig=rig,
             pixel_size_mm=px,
-            mask=region & lit if region.any() else None,
+            mask=wregion & wlit if wregion.any() else None,
             saturation=saturation,
             dark=dark,
             max_residual=max_residual,
         )
         t_solve = time.perf_counter() - t0
-        tilt, valid = res.tilt, res.valid
-        height, chosen, scores = _height_step(tilt, valid, fp, px, steps, unmixed / gains, rig)
+        w_tilt, w_valid, offset = res.tilt, res.valid, 0.0
+        w_height, chosen, scores = _height_step(w_tilt, w_valid, wfp, px, steps, w_obs, rig)
+    tilt = np.full(shape, np.nan)
+    valid = np.zeros(shape, bool)
+    height = np.full(shape, float(offset))
+    tilt[win], valid[win], height[win] = w_tilt, w_valid, w_height
     out = np.where(fp & ~valid, np.nan, height)
     return RingReconstruction(
         height_mm=out,

@@ -29,15 +29,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import Any
 
 import numba
 import numpy as np
 
 from lumiform._checks import check_positive
-from lumiform.colorring.model import ColorRingRig, _arrays, _ring_model
+from lumiform.colorring.model import ColorRingRig, _arrays, _ring_model, _ring_model_3d
 from lumiform.errors import InputError
 
-__all__ = ["RingTable", "build_ring_table", "invert_table"]
+__all__ = [
+    "AzimuthTable",
+    "RingTable",
+    "build_azimuth_table",
+    "build_ring_table",
+    "invert_table",
+    "invert_table_azimuth",
+]
 
 _IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
@@ -107,6 +115,26 @@ def _cached(
     return out
 
 
+def _grid(
+    rig: Any, rho_max_mm: float, rho_step_mm: float, height_range: Any, height_step_mm: float
+) -> tuple[float, int, float, float, int]:
+    """Checked radius and height nodes of a table: ``(dr, n_rho, h_lo, dh, n_h)``."""
+    if not isinstance(rig, ColorRingRig):
+        raise InputError(f"`rig` must be a ColorRingRig; got {rig!r}.")
+    r_max = check_positive(rho_max_mm, "rho_max_mm")
+    if r_max >= min(rig.ring_radius_mm):
+        raise InputError(
+            f"`rho_max_mm` ({r_max:.3g}) reaches the innermost ring "
+            f"({min(rig.ring_radius_mm)} mm); crop the field of view."
+        )
+    dr = check_positive(rho_step_mm, "rho_step_mm")
+    dh = check_positive(height_step_mm, "height_step_mm")
+    h_lo, h_hi = (float(v) for v in height_range)
+    if not h_lo < h_hi:
+        raise InputError(f"`height_range_mm` {height_range} must be an increasing pair.")
+    return dr, int(np.ceil(r_max / dr)) + 2, h_lo, dh, int(np.ceil((h_hi - h_lo) / dh)) + 1
+
+
 def build_ring_table(
     rig: ColorRingRig,
     /,
@@ -145,26 +173,13 @@ def build_ring_table(
     >>> table.values.shape
     (10, 3, 293, 3)
     """
-    if not isinstance(rig, ColorRingRig):
-        raise InputError(f"`rig` must be a ColorRingRig; got {rig!r}.")
-    r_max = check_positive(rho_max_mm, "rho_max_mm")
-    if r_max >= min(rig.ring_radius_mm):
-        raise InputError(
-            f"`rho_max_mm` ({r_max:.3g}) reaches the innermost ring "
-            f"({min(rig.ring_radius_mm)} mm); crop the field of view."
-        )
-    dr = check_positive(rho_step_mm, "rho_step_mm")
-    dh = check_positive(height_step_mm, "height_step_mm")
+    dr, n_rho, h_lo, dh, n_h = _grid(rig, rho_max_mm, rho_step_mm, height_range_mm, height_step_mm)
     dt = np.radians(check_positive(tilt_step_deg, "tilt_step_deg"))
-    h_lo, h_hi = (float(v) for v in height_range_mm)
     t_lo, t_hi = (np.radians(float(v)) for v in tilt_range_deg)
-    if not (h_lo < h_hi and -np.pi / 2 < t_lo < t_hi < np.pi / 2):
+    if not -np.pi / 2 < t_lo < t_hi < np.pi / 2:
         raise InputError(
-            f"`height_range_mm` {height_range_mm} and `tilt_range_deg` {tilt_range_deg} "
-            "must be increasing pairs, tilts inside (-90°, 90°)."
+            f"`tilt_range_deg` {tilt_range_deg} must be an increasing pair inside (-90°, 90°)."
         )
-    n_rho = int(np.ceil(r_max / dr)) + 2
-    n_h = int(np.ceil((h_hi - h_lo) / dh)) + 1
     n_t = int(np.floor((t_hi - t_lo) / dt + 1e-9)) + 1
     # the table is at unit gains and before the crosstalk: one per geometry (a gain
     # re-fitted on the base plane, issue 18, must not rebuild it)
@@ -187,13 +202,14 @@ def _curve_cost(values, ir, wr, ih, wh, k, o0, o1, o2):  # pragma: no cover - co
 
 @numba.njit(cache=True, nogil=True)
 def _invert_kernel(
-    obs, rho, height, values, dr, h0, dh, t0, dt, k_split
+    obs, rho, height, values, dr, h0, dh, t0, dt, k_split, k_flat
 ):  # pragma: no cover - compiled
     n = obs.shape[0]
     n_r, n_h, n_t = values.shape[0], values.shape[1], values.shape[2]
     tilt = np.empty(n)
     cost = np.empty(n)
     other = np.empty(n)
+    flat = np.empty(n)
     for p in range(n):
         pr = rho[p] / dr
         ir = min(max(int(pr), 0), n_r - 2)
@@ -202,6 +218,7 @@ def _invert_kernel(
         ih = min(max(int(np.floor(ph)), 0), n_h - 2)
         wh = min(max(ph - ih, 0.0), 1.0)
         o0, o1, o2 = obs[p, 0], obs[p, 1], obs[p, 2]
+        flat[p] = _curve_cost(values, ir, wr, ih, wh, k_flat, o0, o1, o2)
         # coarse pass on every 4th node, best per sign (k < k_split: θ <= 0)
         best = np.empty(2)
         kbest = np.empty(2, dtype=np.int64)
@@ -242,7 +259,7 @@ def _invert_kernel(
         else:
             tilt[p] = t0 + k * dt
             cost[p] = best[s]
-    return tilt, cost, other
+    return tilt, cost, other, flat
 
 
 def invert_table(
@@ -279,6 +296,14 @@ def invert_table(
     >>> round(float(t[0]), 4)
     0.3
     """
+    tilt, cost, other, _ = _invert(obs, rho_mm, height_mm, table)
+    return tilt, cost, other
+
+
+def _invert(
+    obs: np.ndarray, rho_mm: np.ndarray, height_mm: np.ndarray, table: RingTable
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`invert_table` and the misfit of a flat surface (θ = 0)."""
     obs = np.ascontiguousarray(obs, dtype=np.float64)
     rho = np.ascontiguousarray(rho_mm, dtype=np.float64)
     h = np.ascontiguousarray(height_mm, dtype=np.float64)
@@ -292,8 +317,10 @@ def invert_table(
             f"a pixel lies {float(rho.max()):.3g} mm from the axis, beyond the table "
             f"({table.rho_max_mm:.3g} mm); build the table for this field of view."
         )
+    n_t = table.values.shape[2]
     k_split = int(np.ceil(-table.tilt_start / table.tilt_step - 1e-9))
-    k_split = min(max(k_split, 1), table.values.shape[2] - 1)
+    k_split = min(max(k_split, 1), n_t - 1)
+    k_flat = min(max(int(np.floor(-table.tilt_start / table.tilt_step + 0.5)), 0), n_t - 1)
     return _invert_kernel(
         obs,
         rho,
@@ -305,4 +332,310 @@ def invert_table(
         table.tilt_start,
         table.tilt_step,
         k_split,
+        k_flat,
     )
+
+
+# ------------------------------------------------------------- normals off the radial plane
+
+
+@dataclass(frozen=True, eq=False)
+class AzimuthTable:
+    """The 3-D ring model minus the radial one, on a coarse grid (issue 18).
+
+    For a normal of tilt ``τ`` whose horizontal direction makes the angle ``a``
+    (0 to 90°) with the radial line, leaning away from the axis (side 0) or
+    toward it (side 1), ``values[i, j, side, l, m] = G(ρ_i, h_j, τ_m, ψ) −
+    G_radial(ρ_i, h_j, ±τ_m)`` at unit gains, with ``ψ = a_l`` (side 0) or
+    ``π − a_l`` (side 1) and the radial model at ``+τ`` or ``−τ``: the
+    correction of the radial table (:class:`RingTable`) for the normal's
+    azimuth (:func:`lumiform.colorring.model.forward_model_3d`). It is zero in
+    the radial plane (``a = 0``) and on the axis, and smooth in ``a``, so a
+    coarse grid interpolates it (0.01° median, 0.1° 99th percentile of tilt
+    against the exact 3-D model, test).
+
+    Attributes
+    ----------
+    rig : ColorRingRig
+    rho_step_mm, height_start_mm, height_step_mm, angle_step, tilt_step : float
+        Grid: ``ρ_i = i · rho_step_mm``, ``h_j = height_start_mm + j ·
+        height_step_mm``, ``a_l = l · angle_step``, ``τ_m = m · tilt_step``
+        (radians).
+    values : numpy.ndarray, shape (NR, NH, 2, NA, NT, 3)
+    """
+
+    rig: ColorRingRig
+    rho_step_mm: float
+    height_start_mm: float
+    height_step_mm: float
+    angle_step: float
+    tilt_step: float
+    values: np.ndarray
+
+
+@lru_cache(maxsize=4)
+def _cached_azimuth(
+    rig: ColorRingRig,
+    n_rho: int,
+    rho_step: float,
+    h_lo: float,
+    n_h: int,
+    h_step: float,
+    n_a: int,
+    a_step: float,
+    n_t: int,
+    t_step: float,
+) -> np.ndarray:
+    rho = np.arange(n_rho) * rho_step
+    h = h_lo + np.arange(n_h) * h_step
+    a = np.arange(n_a) * a_step
+    t = np.arange(n_t) * t_step
+    _, _, gains = _arrays(rig)
+    out = np.empty((n_rho, n_h, 2, n_a, n_t, 3))
+    hh, aa, tt = np.meshgrid(h, a, t, indexing="ij")
+    for i, r in enumerate(rho):
+        rr = np.full(hh.shape, r)
+        for side, sign in ((0, 1.0), (1, -1.0)):
+            psi = aa if side == 0 else np.pi - aa
+            g3 = _ring_model_3d(hh, tt, psi, rr, rig)
+            g2 = _ring_model(hh, sign * tt, rr, rig)
+            out[i, :, side] = (g3 - g2) / gains
+    out.setflags(write=False)
+    return out
+
+
+def build_azimuth_table(
+    rig: ColorRingRig,
+    /,
+    *,
+    rho_max_mm: float,
+    height_range_mm: tuple[float, float] = (-10.0, 15.0),
+    rho_step_mm: float = 1.0,
+    height_step_mm: float = 2.0,
+    angle_step_deg: float = 15.0,
+    tilt_step_deg: float = 2.0,
+    tilt_max_deg: float = 86.0,
+) -> AzimuthTable:
+    """Tabulate the azimuth correction of a calibrated rig (cached per geometry).
+
+    Parameters
+    ----------
+    rig : ColorRingRig
+    rho_max_mm : float
+        Largest pixel radius (the field's corner).
+    height_range_mm : tuple of float
+    rho_step_mm, height_step_mm, angle_step_deg, tilt_step_deg : float
+        Node spacing; the defaults interpolate the correction to about 1e-3 of
+        the gain (the correction itself reaches 4 % far from the axis).
+    tilt_max_deg : float
+        Largest tilt tabulated.
+
+    Returns
+    -------
+    AzimuthTable
+
+    Examples
+    --------
+    >>> az = build_azimuth_table(ColorRingRig(), rho_max_mm=2.0, height_range_mm=(0.0, 2.0))
+    >>> az.values.shape, bool(abs(az.values[:, :, :, 0]).max() < 1e-12)  # 0 in the radial plane
+    ((4, 2, 2, 7, 44, 3), True)
+    """
+    dr, n_rho, h_lo, dh, n_h = _grid(rig, rho_max_mm, rho_step_mm, height_range_mm, height_step_mm)
+    da = np.radians(check_positive(angle_step_deg, "angle_step_deg"))
+    dt = np.radians(check_positive(tilt_step_deg, "tilt_step_deg"))
+    t_max = np.radians(check_positive(tilt_max_deg, "tilt_max_deg"))
+    if t_max >= np.pi / 2:
+        raise InputError(f"`tilt_max_deg` ({tilt_max_deg}) must be below 90.")
+    n_a = int(np.ceil(np.pi / 2 / da - 1e-9)) + 1
+    da = np.pi / 2 / (n_a - 1)  # a node on 90° exactly
+    n_t = int(np.floor(t_max / dt + 1e-9)) + 1
+    geometry = replace(rig, gains=(1.0, 1.0, 1.0), crosstalk=_IDENTITY)
+    values = _cached_azimuth(geometry, n_rho, dr, h_lo, n_h, dh, n_a, float(da), n_t, float(dt))
+    return AzimuthTable(rig, dr, h_lo, dh, float(da), float(dt), values)
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell(f, n):  # pragma: no cover - compiled
+    """Lower node and weight of the fractional index `f` on `n` nodes (clamped)."""
+    i = min(max(int(np.floor(f)), 0), n - 2)
+    return i, min(max(f - i, 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _azimuth_kernel(
+    obs,
+    rho,
+    height,
+    angle,
+    side,
+    start,
+    values,
+    dr,
+    h0,
+    dh,
+    t0,
+    dt,
+    D,
+    adr,
+    ah0,
+    adh,
+    ada,
+    adt,
+    window,
+):  # pragma: no cover - compiled
+    n = obs.shape[0]
+    n_r, n_h, n_t = values.shape[0], values.shape[1], values.shape[2]
+    nr, nh, na, nt = D.shape[0], D.shape[1], D.shape[3], D.shape[4]
+    k0 = int(np.floor(-t0 / dt + 0.5))  # the node of θ = 0
+    tau = np.empty(n)
+    cost = np.empty(n)
+    dcol = np.empty((nt, 3))
+    for p in range(n):
+        s = side[p]
+        sgn = 1 if s == 0 else -1
+        j_max = (n_t - 1 - k0) if s == 0 else k0  # the radial table's range on this side
+        ir, wr = _cell(rho[p] / dr, n_r)
+        ih, wh = _cell((height[p] - h0) / dh, n_h)
+        jr, vr = _cell(rho[p] / adr, nr)
+        jh, vh = _cell((height[p] - ah0) / adh, nh)
+        ja, va = _cell(angle[p] / ada, na)
+        jc = int(np.floor(start[p] / dt + 0.5))
+        lo = max(jc - window, 0)
+        hi = min(jc + window, j_max, int((nt - 1) * adt / dt))
+        m_lo = int(lo * dt / adt)
+        m_hi = min(int(hi * dt / adt) + 1, nt - 1)
+        for m in range(m_lo, m_hi + 1):  # the correction at the coarse tilt nodes needed
+            for c in range(3):
+                acc = 0.0
+                for a in range(2):
+                    wa = vr if a else 1.0 - vr
+                    for b in range(2):
+                        wb = vh if b else 1.0 - vh
+                        acc += (
+                            wa
+                            * wb
+                            * (
+                                (1.0 - va) * D[jr + a, jh + b, s, ja, m, c]
+                                + va * D[jr + a, jh + b, s, ja + 1, m, c]
+                            )
+                        )
+                dcol[m, c] = acc
+        best = np.inf
+        jb = lo
+        e_lo = np.inf
+        e_hi = np.inf
+        e_prev = np.inf
+        for j in range(lo, hi + 1):
+            k = k0 + sgn * j
+            ft = j * dt / adt
+            m = min(max(int(ft), m_lo), m_hi - 1) if m_hi > m_lo else m_lo
+            wt = min(max(ft - m, 0.0), 1.0) if m_hi > m_lo else 0.0
+            e = 0.0
+            for c in range(3):
+                v = (1.0 - wr) * (
+                    (1.0 - wh) * values[ir, ih, k, c] + wh * values[ir, ih + 1, k, c]
+                ) + wr * (
+                    (1.0 - wh) * values[ir + 1, ih, k, c] + wh * values[ir + 1, ih + 1, k, c]
+                )
+                if m_hi > m_lo:
+                    v += (1.0 - wt) * dcol[m, c] + wt * dcol[m + 1, c]
+                else:
+                    v += dcol[m, c]
+                e += (v - obs[p, c]) * (v - obs[p, c])
+            if e < best:
+                best = e
+                jb = j
+                e_lo = e_prev
+                e_hi = np.inf
+            elif j == jb + 1:
+                e_hi = e
+            e_prev = e
+        off = 0.0
+        if jb > lo and jb < hi and np.isfinite(e_lo) and np.isfinite(e_hi):
+            den = e_lo - 2.0 * best + e_hi
+            if den > 0:
+                off = min(max(0.5 * (e_lo - e_hi) / den, -1.0), 1.0)
+                best = max(best - 0.25 * (e_lo - e_hi) * off, 0.0)
+        tau[p] = (jb + off) * dt
+        cost[p] = best
+    return tau, cost
+
+
+def invert_table_azimuth(
+    obs: np.ndarray,
+    rho_mm: np.ndarray,
+    height_mm: np.ndarray,
+    azimuth: np.ndarray,
+    start: np.ndarray,
+    /,
+    *,
+    table: RingTable,
+    correction: AzimuthTable,
+    window_deg: float = 8.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tilt magnitude per pixel at given heights and normal azimuths.
+
+    The radial table plus the azimuth correction, searched on the radial
+    table's tilt nodes within `window_deg` of `start`, then a parabola.
+
+    Parameters
+    ----------
+    obs : numpy.ndarray, shape (N, 3)
+        Unmixed channel values divided by the rig's gains.
+    rho_mm, height_mm : numpy.ndarray, shape (N,)
+        Pixel radius and height.
+    azimuth : numpy.ndarray, shape (N,)
+        ``ψ``, the normal's azimuth from the radial direction (radians; 0: leaning
+        away from the axis, π: toward it; the sign of ``ψ`` does not matter).
+    start : numpy.ndarray, shape (N,)
+        Tilt magnitude to search about (radians), e.g. the radial inversion's.
+    table, correction : RingTable, AzimuthTable
+        Of the same rig.
+    window_deg : float
+        Half-width of the search.
+
+    Returns
+    -------
+    tilt : numpy.ndarray, shape (N,)
+        Magnitude ``τ >= 0`` (radians).
+    cost : numpy.ndarray, shape (N,)
+        Sum of squared misfits at it (unit-gain units).
+
+    Examples
+    --------
+    >>> from lumiform.colorring.model import forward_model_3d
+    >>> rig = ColorRingRig()
+    >>> table = build_ring_table(rig, rho_max_mm=13.0, height_range_mm=(0.0, 4.0))
+    >>> az = build_azimuth_table(rig, rho_max_mm=13.0, height_range_mm=(0.0, 4.0))
+    >>> g = forward_model_3d(1.0, 0.6, 1.2, 12.0, rig=rig)[None, :]
+    >>> one = lambda v: np.array([v])
+    >>> t, _ = invert_table_azimuth(g, one(12.0), one(1.0), one(1.2), one(0.55), table=table,
+    ...                             correction=az)
+    >>> round(float(t[0]), 2)
+    0.6
+    """
+    obs = np.ascontiguousarray(obs, dtype=np.float64)
+    n = obs.shape[0]
+    cols = [np.ascontiguousarray(v, dtype=np.float64) for v in (rho_mm, height_mm, azimuth, start)]
+    if obs.ndim != 2 or obs.shape[1] != 3 or any(v.shape != (n,) for v in cols):
+        raise InputError(
+            "`obs` must be (N, 3) with `rho_mm`, `height_mm`, `azimuth` and `start` (N,); got "
+            f"{obs.shape} and {[v.shape for v in cols]}."
+        )
+    rho, h, psi, t_start = cols
+    half_width = np.radians(check_positive(window_deg, "window_deg")) / table.tilt_step
+    if rho.size and float(rho.max()) > table.rho_max_mm:
+        raise InputError(
+            f"a pixel lies {float(rho.max()):.3g} mm from the axis, beyond the table "
+            f"({table.rho_max_mm:.3g} mm); build the table for this field of view."
+        )
+    psi = np.abs(np.mod(psi + np.pi, 2 * np.pi) - np.pi)  # [0, π]
+    side = (psi > np.pi / 2).astype(np.int64)
+    angle = np.where(side == 1, np.pi - psi, psi)
+    return _azimuth_kernel(
+        obs, rho, h, angle, side, np.abs(t_start), table.values, table.rho_step_mm,
+        table.height_start_mm, table.height_step_mm, table.tilt_start, table.tilt_step,
+        correction.values, correction.rho_step_mm, correction.height_start_mm,
+        correction.height_step_mm, correction.angle_step, correction.tilt_step,
+        int(np.floor(half_width + 0.5)),
+    )  # fmt: skip
