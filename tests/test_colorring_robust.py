@@ -276,3 +276,28 @@ def test_calibration_reports_an_unexplained_misfit():
     assert good.ok and good.warning == ""
     assert not wrong.ok and "sizes" in wrong.warning
     assert wrong.excess_rms > good.excess_rms
+
+
+def test_tables_are_built_once_for_the_field():
+    # the work window follows the part, the tables must not: a second part of another
+    # size at the same field of view reuses them (each costs 1.6-2.8 s to build)
+    from lumiform.colorring import table as table_module
+
+    x, y = grid_mm(SHAPE, PIX)
+    r = np.hypot(x, y)
+    rig = replace(RIG, crosstalk=CCD3)
+    for k, radius in enumerate((5.0, 8.0)):
+        cone = r < radius
+        img = forward_model(
+            np.where(cone, (radius - r) * 0.4, 0.0), np.where(cone, 0.38, 0.0), r, rig=rig
+        )
+        misses = (
+            table_module._cached.cache_info().misses,
+            table_module._cached_azimuth.cache_info().misses,
+        )
+        reconstruct_ring(img, calibration=_cal(), pixel_size_mm=PIX, footprint=cone)
+        if k:
+            assert misses == (
+                table_module._cached.cache_info().misses,
+                table_module._cached_azimuth.cache_info().misses,
+            )

@@ -368,17 +368,17 @@ def _fast_passes(
     smooth_px: float,
     max_residual: float,
     azimuth: bool,
+    field_rho_mm: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, dict[str, float], float, float]:
     """The table passes of ``solver="fast"`` (module notes); arrays of one window."""
     shape = fp.shape
     t0 = time.perf_counter()
     _, _, gains = _arrays(rig)
     smooth = ndimage.gaussian_filter(unmixed, sigma=(smooth_px, smooth_px, 0)) / gains
-    table = build_ring_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
+    # the tables cover the whole field (cached per rig and grid), not the window
+    table = build_ring_table(rig, rho_max_mm=field_rho_mm)
     correction = (
-        build_azimuth_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
-        if azimuth and passes > 1
-        else None
+        build_azimuth_table(rig, rho_max_mm=field_rho_mm) if azimuth and passes > 1 else None
     )
     t_solve = time.perf_counter() - t0
     tilt = np.full(shape, np.nan)
@@ -654,7 +654,7 @@ def reconstruct_ring(
         w_tilt, w_valid, w_height, chosen, scores, offset, t_solve = _fast_passes(
             w_obs, unmixed[win], wrho, wfp, wregion, wfirst, wlit, rig, px, steps,
             passes=int(passes), base_in_view=base_in_view, smooth_px=smooth_px,
-            max_residual=max_residual, azimuth=azimuth,
+            max_residual=max_residual, azimuth=azimuth, field_rho_mm=float(rho.max()) + 1e-6,
         )  # fmt: skip
     else:
         fn = solve_pixel if solver == "pixel" else solve_fast
