@@ -42,6 +42,7 @@ The machine is shared: absolute times are noisy; ratios are from the same run.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import color_ring_heldout  # the issue-18 tables (this folder; run as a script)
@@ -50,7 +51,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
-from lumiform.colorring import ColorRingRig, solve_pixel
+from lumiform.colorring import ColorRingRig, part_outline, solve_pixel
 from lumiform.colorring.reconstruct import reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.pipeline.ring import SIM_RIG
@@ -246,6 +247,32 @@ def speed_table(rig: Rig, counts: tuple[int, ...]) -> None:
         f"per-pixel solver: {1e3 * per_px:.2f} ms per pixel (measured on {int(sub.sum())} "
         "pixels of this image); fast and sector times include the height step."
     )
+    cpu_table(rig, img, truth)
+
+
+def cpu_table(rig: Rig, img: np.ndarray, truth) -> None:
+    """CPU seconds (``time.process_time``) per image: independent of the machine's load."""
+    table = Table(
+        title=f"CPU time per SIM-slot image at {rig.shape[1]}x{rig.shape[0]} after the "
+        f"warm-up, s (load average {os.getloadavg()[0]:.1f})"
+    )
+    for col in ("step", "CPU s", "wall s"):
+        table.add_column(col, justify="right")
+    kw = dict(calibration=rig.cal, pixel_size_mm=rig.px)
+    steps = {
+        "reconstruct_ring, footprint given": lambda: reconstruct_ring(
+            img, footprint=truth.mask, **kw
+        ),
+        "reconstruct_ring, automatic outline": lambda: reconstruct_ring(img, **kw),
+        "part_outline (target < 1 s)": lambda: part_outline(
+            img, rig=rig.cal.rig, pixel_size_mm=rig.px
+        ),
+    }
+    for name, step in steps.items():
+        c0, w0 = time.process_time(), time.perf_counter()
+        step()
+        table.add_row(name, f"{time.process_time() - c0:.2f}", f"{time.perf_counter() - w0:.2f}")
+    console.print(table)
 
 
 def _dilated(mask: np.ndarray) -> np.ndarray:
@@ -263,9 +290,15 @@ def main() -> None:
         "--held-out", action="store_true", help="only the issue-18 held-out rig and parts"
     )
     parser.add_argument("--no-held-out", action="store_true", help="skip the held-out tables")
+    parser.add_argument(
+        "--speed-only", action="store_true", help="only the speed and CPU-time tables"
+    )
     args = parser.parse_args()
     if args.held_out:
         color_ring_heldout.run(args.quick)
+        return
+    if args.speed_only:
+        speed_table(Rig((240, 320) if args.quick else (768, 1024)), (1, 2))
         return
     global SAMPLES
     SAMPLES = tuple(args.samples or ALL_SAMPLES)

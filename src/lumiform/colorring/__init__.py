@@ -10,6 +10,7 @@ rings; each channel's gray value depends on the local tilt and height.
   least squares with direction iterations);
 * :mod:`~lumiform.colorring.table` — the calibrated lookup table and its inversion;
 * :mod:`~lumiform.colorring.reconstruct` — the fast reconstruction of a part;
+* :mod:`~lumiform.colorring.outline` — the part's outline and the base plane's gains;
 * :mod:`~lumiform.colorring.calibration` — the calibrated ring (a record);
 * :mod:`~lumiform.colorring.sectors` — full normals from three coloured lights;
 * :mod:`~lumiform.colorring.thinlens` — the seed's thin-lens relations.
@@ -31,13 +32,11 @@ from lumiform.colorring.model import (
     forward_model_3d,
     model_jacobian,
 )
+from lumiform.colorring.outline import PartOutline, part_footprint, part_outline
 from lumiform.colorring.reconstruct import (
     INTEGRATIONS,
     SOLVERS,
-    PartOutline,
     RingReconstruction,
-    part_footprint,
-    part_outline,
     reconstruct_ring,
 )
 from lumiform.colorring.sectors import (
@@ -47,7 +46,14 @@ from lumiform.colorring.sectors import (
     solve_sectors,
 )
 from lumiform.colorring.solvers import ColorRingResult, segment_regions, solve_fast, solve_pixel
-from lumiform.colorring.table import RingTable, build_ring_table, invert_table
+from lumiform.colorring.table import (
+    AzimuthTable,
+    RingTable,
+    build_azimuth_table,
+    build_ring_table,
+    invert_table,
+    invert_table_azimuth,
+)
 from lumiform.colorring.thinlens import focal_length_mm, focus_height_mm, magnification
 
 __all__ = [
@@ -55,6 +61,7 @@ __all__ = [
     "MODELS",
     "RING_NODES",
     "SOLVERS",
+    "AzimuthTable",
     "ColorRingResult",
     "ColorRingRig",
     "Conditioning",
@@ -64,6 +71,7 @@ __all__ = [
     "RingTable",
     "SectorCalibration",
     "SectorResult",
+    "build_azimuth_table",
     "build_ring_table",
     "conditioning",
     "focal_length_mm",
@@ -72,6 +80,7 @@ __all__ = [
     "forward_model_3d",
     "height_from_tilt",
     "invert_table",
+    "invert_table_azimuth",
     "magnification",
     "model_jacobian",
     "part_footprint",
