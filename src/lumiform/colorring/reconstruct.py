@@ -36,6 +36,12 @@ suit:
   (red +5 %: 8 % height error before) and most of an uncorrected crosstalk.
   The outline (``footprint=None``) is where the colour is not the base's
   (:func:`part_outline`), with gains from a robust fit of the whole image.
+- **Tilt at the normal's azimuth** (``azimuth=True``). The table is the
+  radial model's; a wall whose normal is far off the radial plane reads a
+  degree or more low. From the second pass on the tilt's magnitude is
+  inverted again at the azimuth of the previous height map's normal
+  (:func:`_azimuth_pass`, the 3-D model tabulated as a correction:
+  :func:`lumiform.colorring.table.invert_table_azimuth`).
 - **No base in view** (a part or plane covering the field): the height of
   the plane is taken from the colour (:func:`_base_offset`: the offset that
   minimises the table misfit), so its tilt is valid where the flat prior's

@@ -18,6 +18,12 @@ The inversion is a compiled loop (numba, no fastmath), about 90 table
 curves of 3 channels per pixel: median 1.6 s for 786 432 pixels (1024 × 768)
 on one core of the shared machine (load ~3).
 
+Off the radial plane (issue 18) the channels also depend on the normal's
+azimuth (:func:`lumiform.colorring.model.forward_model_3d`).
+:func:`build_azimuth_table` tabulates the 3-D model minus the radial one on a
+coarse grid, and :func:`invert_table_azimuth` searches the radial table plus
+that correction at a given azimuth, within a window about a starting tilt.
+
 References
 ----------
 .. [1] Wu, F.; Li, S.; Zhang, X.; Zeng, W. A single image 3D reconstruction
