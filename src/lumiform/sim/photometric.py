@@ -20,6 +20,7 @@ import numpy as np
 
 from lumiform._checks import check_positive
 from lumiform._grid import grid_mm
+from lumiform._horizon import emitter_visibility, horizon_slopes
 from lumiform.errors import InputError
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.parts import Part, PartTruth, get_part, render_truth
@@ -27,6 +28,8 @@ from lumiform.sim.ringlight import RingLight
 from lumiform.types import Scan
 
 __all__ = [
+    "FLAT_RAISED_MM",
+    "SPHERE_SPACER_MM",
     "Material",
     "PhotometricRig",
     "cast_shadow_distant",
@@ -36,6 +39,12 @@ __all__ = [
     "render_photometric",
     "simulate_ps_scan",
 ]
+
+
+#: Spacer under the chrome sphere's raised capture, and under the raised flat
+#: target, in mm (the near-light calibration's second heights).
+SPHERE_SPACER_MM = 20.0
+FLAT_RAISED_MM = 30.0
 
 
 @dataclass(frozen=True)
@@ -165,38 +174,43 @@ def _blinn_phong(normals: np.ndarray, light_dirs: np.ndarray, shininess: float) 
     return np.clip(np.sum(normals * half, axis=-1), 0.0, None) ** shininess
 
 
-def _shade(
-    fine: PartTruth, light_vectors: np.ndarray, rig: PhotometricRig, segment: int
-) -> np.ndarray:
-    """Unshadowed signal of one segment on the super-sampled grid, flattened.
+def _specular(fine: PartTruth, rig: PhotometricRig, segment: int) -> np.ndarray | None:
+    """Blinn–Phong signal of one segment on the super-sampled grid, flattened (None if matte).
 
-    `light_vectors` (one per fine sample, see :meth:`RingLight.light_vector`)
-    carry the irradiance; the specular lobe of the near mode averages the
-    emitters' half-vectors.
+    The near mode averages the lobes of the segment's emitters.
     """
     H, W = fine.height_mm.shape
     normals = fine.normals.reshape(-1, 3)
     on_part = fine.mask.ravel()
     part, base = rig.part_material, rig.base_material
-    albedo = np.where(on_part, part.albedo, base.albedo)
     spec_w = np.where(on_part, part.specular, base.specular)
+    if not np.any(spec_w > 0):
+        return None
     ring = rig.ring
-    shade = albedo * np.clip(np.einsum("ij,ij->i", normals, light_vectors), 0.0, None)
-    if np.any(spec_w > 0):
-        shininess = np.where(on_part, part.shininess, base.shininess)
-        if ring.mode == "distant":
-            lobe = _blinn_phong(normals, ring.distant_directions()[segment], 1.0)
-        else:
-            x, y = grid_mm((H, W), fine.pixel_size_mm)
-            points = np.stack([x.ravel(), y.ravel(), fine.height_mm.ravel()], axis=1)
-            emitters = ring.emitters(segment)
-            lobe = np.zeros(H * W)
-            for e in emitters:
-                v = e - points
-                lobe += _blinn_phong(normals, v / np.linalg.norm(v, axis=1, keepdims=True), 1.0)
-            lobe /= len(emitters)
-        shade = shade + spec_w * lobe**shininess
-    return shade
+    shininess = np.where(on_part, part.shininess, base.shininess)
+    if ring.mode == "distant":
+        lobe = _blinn_phong(normals, ring.distant_directions()[segment], 1.0)
+    else:
+        x, y = grid_mm((H, W), fine.pixel_size_mm)
+        points = np.stack([x.ravel(), y.ravel(), fine.height_mm.ravel()], axis=1)
+        emitters = ring.emitters(segment)
+        lobe = np.zeros(H * W)
+        for e in emitters:
+            v = e - points
+            lobe += _blinn_phong(normals, v / np.linalg.norm(v, axis=1, keepdims=True), 1.0)
+        lobe /= len(emitters)
+    return spec_w * lobe**shininess
+
+
+def _albedo(fine: PartTruth, rig: PhotometricRig) -> np.ndarray:
+    return np.where(fine.mask, rig.part_material.albedo, rig.base_material.albedo)
+
+
+def _per_pixel(samples: np.ndarray, H: int, W: int, s: int) -> np.ndarray:
+    """(H·s, W·s, …) super-samples → (H·W, s², …), each pixel's samples together."""
+    tail = samples.shape[2:]
+    blocks = samples.reshape(H, s, W, s, *tail).swapaxes(1, 2)
+    return np.ascontiguousarray(blocks.reshape(H * W, s * s, *tail))
 
 
 def render_photometric(
@@ -208,11 +222,17 @@ def render_photometric(
     ``rig.supersample`` times finer in x and y and averaged per pixel, as a real
     sensor does. This matters at creases (a pyramid's ridges, a part's outline),
     where sampling one normal per pixel would give a gradient field whose curl
-    bends the integrated surface. The segment's light vector (near mode: the
-    sum over its emitters, :meth:`RingLight.light_vector`) is evaluated at pixel
-    centres; the per-emitter attached shadow is applied to the sum, which is
-    exact for surfaces that face every emitter of the segment. Cast shadows
-    are found on the pixel grid (near mode: toward the segment's centroid).
+    bends the integrated surface.
+
+    Distant mode: each sample is ``ρ max(n·l_k, 0) / l_z``; cast shadows are
+    found by marching toward the light over the pixel grid.
+
+    Near mode: every emitter of the segment is shaded on its own
+    (:meth:`RingLight.shade`): inverse-square Lambertian irradiance clipped at
+    each sample's tangent plane (attached shadows per emitter), from emitter
+    vectors evaluated at the pixel centre's surface point, and only from the
+    emitters that point sees over the height map (cast shadows per emitter,
+    from horizon maps of the true heights: soft shadows with a penumbra).
 
     Parameters
     ----------
@@ -235,23 +255,36 @@ def render_photometric(
     dx, dy = rig.camera.pixel_size_mm
     truth = render_truth(part, (H, W), (dx, dy))
     fine = render_truth(part, (H * s, W * s), (dx / s, dy / s))
-    x, y = grid_mm((H, W), (dx, dy))
-    points = np.stack([x.ravel(), y.ravel(), truth.height_mm.ravel()], axis=1)
     ring = rig.ring
-    distant = ring.distant_directions()
+    if ring.mode == "near":
+        x, y = grid_mm((H, W), (dx, dy))
+        points = np.stack([x.ravel(), y.ravel(), truth.height_mm.ravel()], axis=1)
+        normals = _per_pixel(fine.normals, H, W, s)
+        albedo = _per_pixel(_albedo(fine, rig), H, W, s)
+        horizons = horizon_slopes(truth.height_mm, (dx, dy)) if rig.shadows else None
     images = []
     for k in range(ring.n_segments):
-        # the light vector varies slowly across a pixel: evaluate it at pixel
-        # centres, repeat it over the sub-samples
-        vectors = ring.light_vector(k, points).reshape(H, 1, W, 1, 3)
-        vectors = np.broadcast_to(vectors, (H, s, W, s, 3)).reshape(-1, 3)
-        shade = _shade(fine, vectors, rig, k).reshape(H, s, W, s).mean(axis=(1, 3))
-        if rig.shadows:
-            if ring.mode == "distant":
-                blocked = cast_shadow_distant(truth.height_mm, truth.pixel_size_mm, distant[k])
-            else:
-                blocked = cast_shadow_point(truth.height_mm, truth.pixel_size_mm, ring.centroid(k))
-            shade = np.where(blocked, 0.0, shade)
+        specular = _specular(fine, rig, k)
+        if ring.mode == "near":
+            visible = None
+            if horizons is not None:
+                visible = emitter_visibility(
+                    truth.height_mm, (dx, dy), ring.emitters(k), horizons=horizons
+                ).reshape(-1, H * W)
+            shade = ring.shade(k, points, normals, visible, albedo=albedo).reshape(H, W)
+            if specular is not None:
+                seen = 1.0 if visible is None else visible.mean(axis=0).reshape(H, W)
+                shade = shade + seen * specular.reshape(H, s, W, s).mean(axis=(1, 3))
+        else:
+            d = ring.distant_directions()[k]
+            normals_f = fine.normals.reshape(-1, 3)
+            shade_f = _albedo(fine, rig).ravel() * np.clip(normals_f @ d, 0.0, None) / d[2]
+            if specular is not None:
+                shade_f = shade_f + specular
+            shade = shade_f.reshape(H, s, W, s).mean(axis=(1, 3))
+            if rig.shadows:
+                blocked = cast_shadow_distant(truth.height_mm, truth.pixel_size_mm, d)
+                shade = np.where(blocked, 0.0, shade)
         images.append(rig.camera.expose(rig.exposure * shade, rng))
     return np.stack(images)
 
@@ -264,14 +297,17 @@ def render_chrome_sphere(
     highlight_sigma_deg: float = 1.5,
     environment_level: float = 0.05,
     background_level: float = 0.01,
+    support_mm: float = 0.0,
 ) -> np.ndarray:
-    """Render a mirror sphere resting on the base under each ring segment.
+    """Render a mirror sphere resting on the base (or on a spacer) under each ring segment.
 
-    The sphere (radius ``rig.sphere_radius_mm``, centre ``radius`` above the base)
-    reflects each light into a highlight. In distant mode its brightness follows
-    the angle between the mirror direction ``m = 2(n·v)n − v`` and the light as a
-    Gaussian of width `highlight_sigma_deg`. In near mode the segment is what a
-    real ring's diffuser makes of it, a uniformly bright annular sector
+    The sphere (radius ``rig.sphere_radius_mm``) touches the plane
+    ``z = support_mm`` (0: the base; a spacer's height otherwise), so its
+    centre is at ``support_mm + radius``; it reflects each light into a
+    highlight. In distant mode its brightness follows the angle between the
+    mirror direction ``m = 2(n·v)n − v`` and the light as a Gaussian of width
+    `highlight_sigma_deg`. In near mode the segment is what a real ring's
+    diffuser makes of it, a uniformly bright annular sector
     (:meth:`RingLight.segment_coverage`), and the highlight is its mirror image:
     one continuous arc, with edges blurred by `highlight_sigma_deg`. (Rendering
     the 32 LEDs as separate Gaussians broke the arc into blobs, and a calibration
@@ -293,9 +329,10 @@ def render_chrome_sphere(
     nz = np.sqrt(np.clip(1.0 - u**2 - v**2, 0.0, None))
     n = np.stack([u, v, nz], axis=-1)[on_sphere]
     mirror = 2.0 * n[:, 2:3] * n - np.array([0.0, 0.0, 1.0])
-    points = np.stack(
-        [x[on_sphere], y[on_sphere], radius + radius * n[:, 2]], axis=1
-    )  # sphere rests on the base plane
+    support = float(support_mm)
+    if not np.isfinite(support) or support < 0:
+        raise InputError(f"`support_mm` must be finite and >= 0; got {support_mm!r}.")
+    points = np.stack([x[on_sphere], y[on_sphere], support + radius + radius * n[:, 2]], axis=1)
     ring = rig.ring
     images = []
     for k in range(ring.n_segments):
@@ -312,17 +349,24 @@ def render_chrome_sphere(
 
 
 def render_flat_target(
-    rig: PhotometricRig, rng: np.random.Generator, *, albedo: float = 0.8
+    rig: PhotometricRig,
+    rng: np.random.Generator,
+    *,
+    albedo: float = 0.8,
+    height_mm: float = 0.0,
+    exposure_scale: float = 1.0,
 ) -> np.ndarray:
-    """Render a flat, uniform, matte white target on the base plane under each segment.
+    """Render a flat, uniform, matte white target parallel to the base under each segment.
 
-    The target fills the field at ``z = 0`` with Lambertian `albedo`; each
-    pixel is ``albedo · n · V_k`` with ``n = (0, 0, 1)`` and ``V_k`` the
-    segment's light vector at the pixel centre (:meth:`RingLight.light_vector`),
-    times ``rig.exposure``. A flat surface faces every emitter, so this is the
-    exact irradiance of the point-emitter ring (no shadows on a plane). It is
-    the capture from which :func:`lumiform.calibrate.light_intensities_from_flat`
-    estimates the relative segment intensities.
+    The target fills the field at ``z = height_mm`` (0: on the base; raised on
+    a spacer otherwise) with Lambertian `albedo`; each pixel is
+    ``albedo · n · V_k`` with ``n = (0, 0, 1)`` and ``V_k`` the segment's light
+    vector at the pixel centre (:meth:`RingLight.light_vector`), times
+    ``rig.exposure · exposure_scale`` (a shorter exposure keeps a raised,
+    brighter target below full scale). A flat surface faces every emitter, so
+    this is the exact irradiance of the point-emitter ring (no shadows on a
+    plane). The near-light calibration fits the segments' radiance from these
+    captures (:func:`lumiform.calibrate.calibrate_ring`).
 
     Returns
     -------
@@ -332,13 +376,20 @@ def render_flat_target(
     level = check_positive(albedo, "albedo", allow_zero=True)
     if level > 1:
         raise InputError(f"`albedo` must be in [0, 1]; got {albedo!r}.")
+    z0 = float(height_mm)
+    if not np.isfinite(z0) or z0 < 0 or z0 >= rig.ring.working_distance_mm:
+        raise InputError(
+            f"`height_mm` must be in [0, {rig.ring.working_distance_mm:g}) (below the ring); "
+            f"got {height_mm!r}."
+        )
+    gain = check_positive(exposure_scale, "exposure_scale") * rig.exposure * level
     H, W = rig.camera.shape
     x, y = grid_mm((H, W), rig.camera.pixel_size_mm)
-    points = np.stack([x.ravel(), y.ravel(), np.zeros(H * W)], axis=1)
+    points = np.stack([x.ravel(), y.ravel(), np.full(H * W, z0)], axis=1)
     images = []
     for k in range(rig.ring.n_segments):
         irradiance = np.clip(rig.ring.light_vector(k, points)[:, 2], 0.0, None)
-        images.append(rig.camera.expose(rig.exposure * level * irradiance.reshape(H, W), rng))
+        images.append(rig.camera.expose(gain * irradiance.reshape(H, W), rng))
     return np.stack(images)
 
 
@@ -360,11 +411,16 @@ def simulate_ps_scan(
     seed : int
         Seed of the noise generator.
     near_light_calibration : bool
-        Also capture what near-light photometric stereo calibrates from: the
-        chrome sphere at four more positions, (±¼, ±¼) of the field from the
-        centre (roles ``chrome_sphere_1`` … ``chrome_sphere_4``), and a flat
-        matte target (role ``flat_target``). Rendered after the part and the
-        centred sphere, so those stay identical to a scan without them.
+        Also capture what near-light photometric stereo calibrates from (what
+        a plant can capture): the chrome sphere at four more positions on the
+        base, (±¼, ±¼) of the field from the centre (roles ``chrome_sphere_1``
+        … ``chrome_sphere_4``), and at the centre on a spacer
+        (``chrome_sphere_5``, :data:`SPHERE_SPACER_MM` high); a flat matte
+        target on the base (``flat_target``) and raised on a spacer
+        (``flat_target_1``, :data:`FLAT_RAISED_MM` high, at half the exposure
+        so it stays below full scale). ``meta["calibration"]`` records each
+        capture's support height and exposure scale. Rendered after the part
+        and the centred sphere, so those stay identical to a scan without them.
 
     Returns
     -------
@@ -415,7 +471,21 @@ def simulate_ps_scan(
         quarter_y = 0.25 * cam.height_px * cam.pixel_size_mm[1]
         offsets = [(quarter_x, quarter_y), (-quarter_x, quarter_y)]
         offsets += [(-quarter_x, -quarter_y), (quarter_x, -quarter_y)]
+        supports = {"chrome_sphere": 0.0}
         for i, centre in enumerate(offsets, start=1):
             frames[f"chrome_sphere_{i}"] = render_chrome_sphere(rig, rng, center_mm=centre)
+            supports[f"chrome_sphere_{i}"] = 0.0
+        frames["chrome_sphere_5"] = render_chrome_sphere(rig, rng, support_mm=SPHERE_SPACER_MM)
+        supports["chrome_sphere_5"] = SPHERE_SPACER_MM
         frames["flat_target"] = render_flat_target(rig, rng)
+        frames["flat_target_1"] = render_flat_target(
+            rig, rng, height_mm=FLAT_RAISED_MM, exposure_scale=0.5
+        )
+        meta["calibration"] = {
+            "chrome_sphere": {"radius_mm": rig.sphere_radius_mm, "support_mm": supports},
+            "flat_target": {
+                "height_mm": {"flat_target": 0.0, "flat_target_1": FLAT_RAISED_MM},
+                "exposure_scale": {"flat_target": 1.0, "flat_target_1": 0.5},
+            },
+        }
     return Scan(frames=frames, meta=meta)

@@ -11,6 +11,13 @@ photometric stereo assumes.
 
 Segment ``k`` is centred at azimuth ``k · 360°/n_segments`` counted from +x
 toward +y: with four segments the order is right, up, left, down.
+
+In near mode every emitter is shaded on its own (:meth:`RingLight.shade`): its
+inverse-square, Lambertian irradiance ``cos θ_e max(n·v_e, 0) / r_e³`` is
+clipped at the surface's tangent plane per emitter (an attached shadow that
+hides part of a segment) and dropped where the height map hides the emitter
+(a cast shadow; a segment's shadow is soft, with a penumbra where some of its
+LEDs are hidden).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 from scipy import special
 
 from lumiform._checks import check_choice, check_positive
@@ -162,6 +170,57 @@ class RingLight:
         )
         return np.where(rises & (t > 0), inside, 0.0)
 
+    def _reference(self, segment: int) -> float:
+        """Irradiance of a segment on a flat surface at the field centre (normaliser)."""
+        e = self.emitters(segment)
+        return float(np.sum(e[:, 2] ** 2 / np.sum(e**2, axis=1) ** 2))
+
+    def shade(
+        self,
+        segment: int,
+        points_mm: np.ndarray,
+        normals: np.ndarray,
+        visible: np.ndarray | None = None,
+        *,
+        albedo: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Near-mode irradiance per emitter, averaged over each pixel's normal samples.
+
+        Parameters
+        ----------
+        segment : int
+            Segment index.
+        points_mm : numpy.ndarray, shape (N, 3)
+            Surface point of each pixel (its centre).
+        normals : numpy.ndarray, shape (N, S, 3)
+            S unit-normal samples across each pixel's footprint.
+        visible : numpy.ndarray of bool, shape (M, N), optional
+            Which of the segment's M emitters each point sees (cast shadows);
+            all if None.
+        albedo : numpy.ndarray, shape (N, S), optional
+            Reflectance of each sample (1 if None): the result is then radiance.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            ``mean_s ρ_s Σ_e vis_e cos θ_e max(n_s·v_e, 0) / r_e³`` (``v_e`` from the
+            point to emitter e, ``θ_e`` its angle from the LED's axis −z),
+            relative to a flat surface at the field centre, like :meth:`irradiance`.
+        """
+        emitters = self.emitters(segment)
+        if visible is None:
+            visible = np.ones((emitters.shape[0], points_mm.shape[0]), dtype=bool)
+        if albedo is None:
+            albedo = np.ones(normals.shape[:2])
+        out = _shade_emitters(
+            np.ascontiguousarray(points_mm, dtype=np.float64),
+            np.ascontiguousarray(normals, dtype=np.float64),
+            np.ascontiguousarray(albedo, dtype=np.float64),
+            emitters,
+            np.ascontiguousarray(visible),
+        )
+        return out / self._reference(segment)
+
     def irradiance(self, segment: int, points_mm: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Irradiance from one segment on surface points, without shadows.
 
@@ -195,3 +254,32 @@ class RingLight:
             total += cos_surface * cos_emitter / dist2
             reference += e[2] ** 2 / float(e @ e) ** 2  # flat surface at the origin
         return total / reference
+
+
+@njit(parallel=True, cache=True)
+def _shade_emitters(points, normals, albedo, emitters, visible):  # pragma: no cover - compiled
+    """Σ over seen emitters of cos θ_e max(n·v, 0)/r³, averaged over each pixel's normals."""
+    N, S, _ = normals.shape
+    M = emitters.shape[0]
+    out = np.zeros(N)
+    for i in prange(N):
+        total = 0.0
+        for e in range(M):
+            if not visible[e, i]:
+                continue
+            vx = emitters[e, 0] - points[i, 0]
+            vy = emitters[e, 1] - points[i, 1]
+            vz = emitters[e, 2] - points[i, 2]
+            d2 = vx * vx + vy * vy + vz * vz
+            d = np.sqrt(d2)
+            if vz <= 0.0:
+                continue
+            g = (vz / d) / (d2 * d)
+            acc = 0.0
+            for s in range(S):
+                dot = normals[i, s, 0] * vx + normals[i, s, 1] * vy + normals[i, s, 2] * vz
+                if dot > 0.0:
+                    acc += albedo[i, s] * dot
+            total += g * acc / S
+        out[i] = total
+    return out
