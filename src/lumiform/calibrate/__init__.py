@@ -1,4 +1,4 @@
-"""Calibration of the rig: camera (boards), lights (chrome sphere), colour ring, projector.
+"""Calibration of the rig: camera, lights (chrome sphere, segmented ring), colour ring, projector.
 
 Each calibration is a pure function on arrays; reading the calibration images
 and writing the results is the job of :mod:`lumiform.io`.
@@ -41,6 +41,14 @@ from lumiform.calibrate.lights import (
     light_positions_from_chrome_spheres,
     lights_from_chrome_sphere,
 )
+from lumiform.calibrate.segment_ring import (
+    SegmentRingCalibration,
+    SphereArcs,
+    calibrate_segment_ring,
+    fit_ring_geometry,
+    fit_ring_radiance,
+    sphere_arcs,
+)
 from lumiform.camera_model import CameraIntrinsics, LensDistortion
 
 __all__ = [
@@ -57,6 +65,8 @@ __all__ = [
     "RejectedView",
     "RingCalibration",
     "RingGainCalibration",
+    "SegmentRingCalibration",
+    "SphereArcs",
     "calibrate_camera",
     "calibrate_camera_from_images",
     "calibrate_chrome_sphere",
@@ -64,13 +74,17 @@ __all__ = [
     "calibrate_ring",
     "calibrate_ring_gains",
     "calibrate_sectors",
+    "calibrate_segment_ring",
     "calibration_report",
     "detect_charuco",
     "detect_chessboard",
+    "fit_ring_geometry",
+    "fit_ring_radiance",
     "light_intensities_from_flat",
     "light_positions_from_chrome_spheres",
     "lights_from_chrome_sphere",
     "pixel_size_from_board",
+    "sphere_arcs",
     "undistort_image",
     "undistort_points",
 ]

@@ -75,10 +75,23 @@ def demo(
         out_console.print_json(json.dumps({"measurements": result.table}))
     else:
         _print_table(result.table, f"{part} on the simulated 4-segment ring rig (seed Table 7)")
-        out_console.print(
-            f"lights calibrated from the chrome sphere: mean error "
-            f"{result.light_error_deg:.3f}° against the simulator"
+        rec = result.reconstruction
+        what = (
+            "ring calibrated from chrome spheres and a flat target: segment centroids"
+            if rec.light_source == "segmented_ring"
+            else "lights calibrated from the chrome sphere"
         )
+        out_console.print(
+            f"{what}: mean direction error {result.light_error_deg:.3f}° against the simulator"
+        )
+        meta = rec.heightmap.meta
+        if "near_light_iterations" in meta:
+            out_console.print(
+                f"near-light solve: {meta['near_light_coarse_iterations']} coarse + "
+                f"{meta['near_light_iterations']} full-resolution iterations "
+                f"({meta['near_light_shadow_rounds']} with shadows), final residual "
+                f"{meta['near_light_residual_rms']:.2f} DN RMS"
+            )
     if out is not None:
         out_console.print(f"wrote {out}/results.json, height.tiff and previews")
 

@@ -29,8 +29,14 @@ def reconstruct_ps(
         float | None, typer.Option(help="Scale Z so the part's top is this high (seed §5.4.2).")
     ] = None,
     near_light: Annotated[
-        bool, typer.Option(help="Point lights with inverse-square falloff (calibrated).")
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--near-light/--distant-light",
+            help="Lights at their real, short working distance (calibrated from the scan's "
+            "chrome-sphere and flat-target captures), or ideal distant lights. Default: "
+            "near-light when the scan holds the sphere at two or more places.",
+        ),
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
 ) -> None:
     """Reconstruct, level and measure a photometric-stereo scan."""

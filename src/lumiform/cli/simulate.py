@@ -23,7 +23,13 @@ def simulate_ps(
         "pyramid-50"
     ),
     seed: Annotated[int, typer.Option(help="Noise seed.")] = 0,
-    mode: Annotated[str, typer.Option(help="Ring-light model: distant or near.")] = "distant",
+    mode: Annotated[
+        str,
+        typer.Option(
+            help="Ring-light model: near (the SL-120W's arcs of LEDs at the working distance, "
+            "with the near-light calibration captures) or distant (four ideal distant lights)."
+        ),
+    ] = "near",
     working_distance_mm: Annotated[
         float, typer.Option(help="Height of the ring above the base plane, mm.")
     ] = 100.0,
@@ -31,8 +37,9 @@ def simulate_ps(
 ) -> None:
     """Simulate a photometric-stereo scan (part + chrome sphere) on the ring-light rig.
 
-    In near mode the scan also holds what the near-light reconstruction
-    calibrates from: the chrome sphere at four more positions and a flat target.
+    In near mode (the default) the scan also holds what the near-light
+    reconstruction calibrates from: the chrome sphere at four more positions and
+    on a spacer, and a flat target on the base and raised.
     """
     from lumiform import io, sim
 
@@ -44,7 +51,10 @@ def simulate_ps(
             part, rig=rig, seed=seed, near_light_calibration=mode == "near"
         )
         path = io.write_scan(scan, out, overwrite=overwrite)
-    out_console.print(f"wrote scan {path} ({scan.images.shape[0]} part images + chrome sphere)")
+    extra = len(scan.frames) - 1
+    out_console.print(
+        f"wrote scan {path} ({scan.images.shape[0]} part images + {extra} calibration captures)"
+    )
 
 
 @simulate_app.command("sl")

@@ -269,10 +269,14 @@ class SegmentedRing:
         """Number of segments."""
         return len(self.segment_edges_deg)
 
+    def rotation(self) -> np.ndarray:
+        """Rotation from the ring's own frame (LED plane z = 0) to the scene frame, (3, 3)."""
+        return _rotation(self.tilt_deg)
+
     @property
     def axis(self) -> np.ndarray:
         """Unit principal direction of the LEDs (the LED plane's normal, toward the part)."""
-        return _rotation(self.tilt_deg) @ np.array([0.0, 0.0, -1.0])
+        return self.rotation() @ np.array([0.0, 0.0, -1.0])
 
     def _quadrature(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         a0, a1 = np.radians(self.segment_edges_deg[k])

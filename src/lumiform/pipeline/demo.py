@@ -1,9 +1,10 @@
 """The demo: the seed's experiment on the simulated rig, end to end.
 
-Simulate the seed's pyramid on the 4-segment ring rig with camera noise,
-calibrate the lights from a simulated chrome sphere, reconstruct, level,
-measure and compare with the nominal size (seed Table 7, Eq. 34): what
-``lumiform demo`` (``make demo``) prints.
+Simulate the seed's pyramid on the 4-segment near ring rig with camera
+noise, calibrate the ring from the scan's chrome-sphere and flat-target
+captures, reconstruct by near-light photometric stereo, level, measure and
+compare with the nominal size (seed Table 7, Eq. 34): what ``lumiform demo``
+(``make demo``) prints.
 """
 
 from __future__ import annotations
@@ -43,21 +44,25 @@ def run_demo(
     """The seed's experiment on the simulated rig, end to end.
 
     Simulates `part` (the 50 × 50 × 25 mm pyramid by default) on the 4-segment
-    ring rig with camera noise, calibrates the lights from a simulated chrome
-    sphere (never from the simulator's truth), reconstructs, levels, measures
-    and compares with the nominal size (seed Table 7, Eq. 34).
+    SL-120W ring 100 mm above the base — each segment an arc of LEDs with
+    inverse-square falloff, attached and cast shadows per LED — with camera
+    noise, calibrates the ring from the scan's own chrome-sphere and
+    flat-target captures (never from the simulator's truth), reconstructs by
+    near-light photometric stereo, levels, measures and compares with the
+    nominal size (seed Table 7, Eq. 34).
 
     Returns
     -------
     DemoResult
-        Also carries the mean angle between the calibrated light directions and
-        the simulator's, as a check of the calibration (not used by it).
+        Also carries the mean angle between the calibrated directions (field
+        centre to each segment's centroid) and the simulator's, as a check of
+        the calibration (not used by it).
     """
     from lumiform import sim
 
     progress(f"simulating {part} on the 4-segment ring rig")
     rig = sim.PhotometricRig()
-    scan = sim.simulate_ps_scan(part, rig=rig, seed=seed)
+    scan = sim.simulate_ps_scan(part, rig=rig, seed=seed, near_light_calibration=True)
     reconstruction = reconstruct_ps(scan, progress=progress)
     progress("measuring width, length and height")
     dims = measure.part_dimensions(reconstruction.heightmap)

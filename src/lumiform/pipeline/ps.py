@@ -23,7 +23,8 @@ from lumiform import io as lio
 from lumiform._checks import check_choice
 from lumiform.errors import CalibrationError, InputError
 from lumiform.measure import PartDimensions, Plane
-from lumiform.photometric import nearlight
+from lumiform.photometric.lightmodel import PointLights
+from lumiform.pipeline import ps_near
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
@@ -54,7 +55,9 @@ class PsReconstruction:
     light_dirs : numpy.ndarray, shape (K, 3)
         The light directions used.
     light_source : str
-        Where they came from: ``"chrome_sphere"`` or ``"scan.toml"``.
+        Where they came from: ``"chrome_sphere"`` or ``"scan.toml"`` (distant),
+        ``"segmented_ring"`` or ``"point_lights"`` (near-light; the directions
+        then point from the field centre to each light's centroid).
     plane : Plane or None
         The base plane removed by leveling (None when leveling was off).
     light_positions_mm : numpy.ndarray or None, shape (K, 3)
@@ -102,7 +105,7 @@ def reconstruct_ps(
     pixel_size_mm: tuple[float, float] | None = None,
     known_height_mm: float | None = None,
     level: bool = True,
-    near_light: bool = False,
+    near_light: bool | None = None,
     progress: Progress = _quiet,
 ) -> PsReconstruction:
     """Reconstruct a photometric-stereo scan into a leveled metric height map.
@@ -124,12 +127,14 @@ def reconstruct_ps(
         is at this height (seed §5.4.2, for a rig whose Z scale is not known).
     level : bool
         Subtract the base plane fitted on the image border.
-    near_light : bool
-        Model the lights as calibrated point sources with inverse-square
-        falloff (:func:`lumiform.photometric.nearlight.solve_near`, Quéau et al. 2018)
-        instead of distant lights. Needs chrome-sphere captures at two or more
-        positions (roles ``chrome_sphere``, ``chrome_sphere_1``, …) and uses a
-        ``flat_target`` capture for the light intensities when there is one.
+    near_light : bool, optional
+        Model the lights where they are, at a short working distance
+        (:func:`lumiform.photometric.nearlight.solve_near`): a segmented ring
+        as extended arcs of emitters calibrated from the scan's chrome-sphere
+        and flat-target captures, other lights as point LEDs
+        (:mod:`lumiform.pipeline.ps_near`). None (default): near-light when the
+        scan holds the chrome sphere at two or more places, distant lights
+        otherwise; False: distant lights (`method` applies only to them).
     progress : callable, optional
         Called with a short message before each stage.
 
@@ -157,7 +162,14 @@ def reconstruct_ps(
         )
     check_choice(method, photometric.METHODS, "method")
     check_choice(integration, integrate.METHODS, "integration")
+    if near_light is None:
+        near_light = ps_near.has_near_calibration(scan)
     if near_light:
+        if method != "ls":
+            raise InputError(
+                f"`method`={method!r} applies to distant lights; the near-light solver has "
+                "its own shadow handling. Drop `method`, or reconstruct with distant lights."
+            )
         return _reconstruct_near(scan, size, integration, level, known_height_mm, progress)
     progress("calibrating lights from the chrome sphere")
     dirs, source = light_directions(scan)
@@ -201,42 +213,8 @@ def _reconstruct_near(
     known_height_mm: float | None,
     progress: Progress,
 ) -> PsReconstruction:
-    """Near-light branch of :func:`reconstruct_ps`."""
-    roles = sorted(
-        r for r in scan.frames if r == "chrome_sphere" or r.startswith("chrome_sphere_")
-    )
-    if len(roles) < 2:
-        raise CalibrationError(
-            "near-light reconstruction needs the chrome sphere captured at two or more "
-            "positions (roles chrome_sphere, chrome_sphere_1, …); the scan has "
-            f"{roles or 'none'}. "
-            "Capture the sphere at several places in the field, or reconstruct without "
-            "--near-light."
-        )
-    radius = scan.meta.get("calibration", {}).get("chrome_sphere", {}).get("radius_mm")
-    if radius is None:
-        raise CalibrationError(
-            "scan.toml has no [calibration.chrome_sphere] radius_mm: the near-light calibration "
-            "needs the sphere's radius in mm."
-        )
-    progress(f"calibrating point lights from {len(roles)} chrome-sphere captures")
-    positions = calibrate.light_positions_from_chrome_spheres(
-        [scan.frames[r] for r in roles], pixel_size_mm=size, sphere_radius_mm=float(radius)
-    )
-    intensities = None
-    if "flat_target" in scan.frames:
-        progress("light intensities from the flat target")
-        intensities = calibrate.light_intensities_from_flat(
-            scan.frames["flat_target"], positions, pixel_size_mm=size
-        )
-    progress(f"solving near-light photometric stereo ({integration})")
-    res = nearlight.solve_near(
-        scan.images,
-        positions,
-        pixel_size_mm=size,
-        light_intensities=intensities,
-        integration=integration,
-    )
+    """Near-light branch of :func:`reconstruct_ps` (:mod:`lumiform.pipeline.ps_near`)."""
+    res, lights = ps_near.solve_near_scan(scan, size, integration=integration, progress=progress)
     result = PhotometricResult(
         normals=res.normals,
         albedo=res.albedo,
@@ -248,18 +226,34 @@ def _reconstruct_near(
         "modality": "photometric_stereo",
         "photometric_method": "near-light",
         "integration": integration,
-        "lights_from": "chrome_spheres",
-        "light_positions_mm": positions.tolist(),
+        "lights_from": "chrome_spheres_and_flat"
+        if lights.source == "segmented_ring"
+        else "chrome_spheres",
+        "light_model": lights.source,
+        "light_calibration": lights.meta,
         "near_light_iterations": res.iterations,
+        "near_light_coarse_iterations": res.coarse_iterations,
+        "near_light_shadow_rounds": res.shadow_rounds,
         "near_light_converged": res.converged,
+        "near_light_max_change_mm": res.max_change_mm,
+        "near_light_residual_rms": res.residual_rms,
+        "near_light_plateaus": [
+            {
+                "pixels": p.pixels,
+                "offset_mm": p.offset_mm,
+                "sigma_mm": p.sigma_mm,
+                "applied": p.applied,
+            }
+            for p in res.plateaus
+        ],
     }
-    if intensities is not None:
-        meta["light_intensities"] = intensities.tolist()
     heightmap, plane = _finish(
         HeightMap(res.height_mm, size, meta), level, known_height_mm, progress
     )
-    dirs = positions / np.linalg.norm(positions, axis=1, keepdims=True)
-    return PsReconstruction(heightmap, result, dirs, "chrome_spheres", plane, positions)
+    positions = (
+        np.asarray(lights.model.positions_mm) if isinstance(lights.model, PointLights) else None
+    )
+    return PsReconstruction(heightmap, result, lights.directions, lights.source, plane, positions)
 
 
 def measurement_table(

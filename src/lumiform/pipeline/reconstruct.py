@@ -21,7 +21,7 @@ def reconstruct_heightmap(
     *,
     method: str = "ls",
     integration: str = "dct",
-    near_light: bool = False,
+    near_light: bool | None = None,
     progress: Progress = _quiet,
 ) -> HeightMap:
     """Reconstruct any scan into a metric height map, by the scan's modality.

@@ -71,7 +71,8 @@ class PhotometricRig:
     """The simulated photometric-stereo rig: camera, ring light and scene materials.
 
     The defaults are the demo rig: an 80 × 80 mm field at 0.1 mm per pixel,
-    12-bit camera with shot and read noise, SL-120W ring 100 mm above the base,
+    12-bit camera with shot and read noise, SL-120W ring 100 mm above the base
+    (near mode: arcs of LEDs with inverse-square falloff),
     a matte part on a darker matte base, a Ø25 mm chrome sphere for calibration.
     Each pixel is shaded as the mean of ``supersample²`` sub-pixel samples.
     """
@@ -398,7 +399,7 @@ def simulate_ps_scan(
     *,
     rig: PhotometricRig | None = None,
     seed: int = 0,
-    near_light_calibration: bool = False,
+    near_light_calibration: bool | None = None,
 ) -> Scan:
     """Simulate a complete photometric-stereo scan: part images and chrome sphere.
 
@@ -410,9 +411,10 @@ def simulate_ps_scan(
         The rig; the demo rig by default.
     seed : int
         Seed of the noise generator.
-    near_light_calibration : bool
-        Also capture what near-light photometric stereo calibrates from (what
-        a plant can capture): the chrome sphere at four more positions on the
+    near_light_calibration : bool, optional
+        Also capture what near-light photometric stereo calibrates from
+        (default: when the ring is in near mode), what a plant can capture: the
+        chrome sphere at four more positions on the
         base, (±¼, ±¼) of the field from the centre (roles ``chrome_sphere_1``
         … ``chrome_sphere_4``), and at the centre on a spacer
         (``chrome_sphere_5``, :data:`SPHERE_SPACER_MM` high); a flat matte
@@ -430,6 +432,8 @@ def simulate_ps_scan(
         nominal size (no light directions or positions).
     """
     rig = rig or PhotometricRig()
+    if near_light_calibration is None:
+        near_light_calibration = rig.ring.mode == "near"
     rng = np.random.default_rng(seed)
     part_obj = get_part(part)
     images = render_photometric(part_obj, rig, rng)

@@ -53,7 +53,8 @@ class RingLight:
     radial_rows : int
         Rows of emitters across the annulus width.
     mode : {"near", "distant"}
-        Rendering model; see the module docstring.
+        Rendering model; see the module docstring. Near (the physical ring) by
+        default; distant is the idealisation of classic photometric stereo.
 
     Examples
     --------
@@ -69,7 +70,7 @@ class RingLight:
     n_segments: int = 4
     emitters_per_segment: int = 16
     radial_rows: int = 2
-    mode: str = "distant"
+    mode: str = "near"
 
     def __post_init__(self) -> None:
         check_positive(self.inner_diameter_mm, "inner_diameter_mm", allow_zero=True)
