@@ -33,7 +33,13 @@ from lumiform.photometric import nearlight
 from lumiform.photometric.lightmodel import PointLights, SegmentedRing
 from lumiform.types import Scan
 
-__all__ = ["NearLights", "calibrate_near_lights", "has_near_calibration", "solve_near_scan"]
+__all__ = [
+    "NearLights",
+    "calibrate_near_lights",
+    "capture_roles",
+    "has_near_calibration",
+    "solve_near_scan",
+]
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,7 @@ class NearLights:
     meta: dict[str, Any]
 
 
-def _roles(scan: Scan, stem: str) -> list[str]:
+def capture_roles(scan: Scan, stem: str) -> list[str]:
     """``stem``, ``stem_1``, ``stem_2``, … present in the scan, in that order."""
     found = [r for r in scan.frames if r == stem or r.startswith(f"{stem}_")]
     return sorted(found, key=lambda r: (r != stem, int(r.rsplit("_", 1)[1]) if r != stem else 0))
@@ -67,7 +73,7 @@ def _roles(scan: Scan, stem: str) -> list[str]:
 
 def has_near_calibration(scan: Scan) -> bool:
     """The scan holds what near-light calibration needs: the sphere at 2+ places."""
-    return len(_roles(scan, "chrome_sphere")) >= 2
+    return len(capture_roles(scan, "chrome_sphere")) >= 2
 
 
 def _by_role(table: Any, roles: list[str], default: float, what: str) -> list[float]:
@@ -100,7 +106,7 @@ def calibrate_near_lights(
         Fewer than two sphere captures, no sphere radius, or a capture that
         cannot be calibrated.
     """
-    spheres = _roles(scan, "chrome_sphere")
+    spheres = capture_roles(scan, "chrome_sphere")
     if len(spheres) < 2:
         raise CalibrationError(
             "near-light reconstruction needs the chrome sphere captured at two or more "
@@ -117,7 +123,7 @@ def calibrate_near_lights(
             "needs the sphere's radius in mm."
         )
     lights = scan.meta.get("lights", {})
-    flats = _roles(scan, "flat_target")
+    flats = capture_roles(scan, "flat_target")
     K = int(scan.images.shape[0])
     if lights.get("kind") == "segmented_ring" and flats:
         flat_meta = calib.get("flat_target", {})

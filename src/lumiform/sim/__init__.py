@@ -8,6 +8,8 @@ from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import BAYER_CROSSTALK, ColorRingLight, render_color_ring
 from lumiform.sim.parts import PARTS, PartTruth, get_part, render_truth
 from lumiform.sim.photometric import (
+    FLAT_RAISED_MM,
+    SPHERE_SPACER_MM,
     Material,
     PhotometricRig,
     render_chrome_sphere,
@@ -30,7 +32,9 @@ from lumiform.sim.structured import (
 
 __all__ = [
     "BAYER_CROSSTALK",
+    "FLAT_RAISED_MM",
     "PARTS",
+    "SPHERE_SPACER_MM",
     "ColorRingLight",
     "FaceRelief",
     "Material",
