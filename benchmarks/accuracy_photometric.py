@@ -1,7 +1,8 @@
 """Accuracy of photometric stereo: the seed's parts on the near ring, and DiLiGenT.
 
 Run with ``.venv/bin/python benchmarks/accuracy_photometric.py [near] [robust] [speed]
-[diligent] [--size N]`` (all four sections when none is named). Nothing is stored.
+[diligent] [--size N] [--parts a,b]`` (all four sections when none is named; the near
+table over the named parts only with ``--parts``). Nothing is stored.
 
 ``near`` — issue 20's table. Each of the seed's parts is simulated on the demo rig
 (the SL-120W ring 100 mm above an 80 × 80 mm field, each segment an arc of 16 × 2
@@ -20,7 +21,7 @@ within 0.5 %.
 
 ``robust`` — the same near solve of the pyramid-50 scan after calibrating the ring with
 the chrome sphere's supports wrong by 0.5 mm: all 0.5 mm higher than recorded, and
-alternately ±0.5 mm.
+0.5 mm higher on the base but 0.5 mm lower on the spacer.
 
 ``speed`` — a 4-image 1296 × 966 near-light reconstruction of the pyramid (the ring
 calibrated beforehand, as a station does once per rig): its light field built once,
@@ -47,6 +48,7 @@ from rich.table import Table
 
 from lumiform import measure, photometric, pipeline, sim
 from lumiform.calibrate import calibrate_segment_ring
+from lumiform.errors import LumiformError
 from lumiform.io.diligent import read_diligent
 from lumiform.photometric.lightmodel import LightField
 from lumiform.photometric.nearlight import solve_near
@@ -95,18 +97,23 @@ def _cell(value: float | None) -> str:
     return "–" if value is None or not np.isfinite(value) else f"{value:.3f}"
 
 
-def near_table(console: Console, size: int) -> None:
+def near_table(console: Console, size: int, parts: tuple[str, ...] = PARTS) -> None:
     rig = _rig(size)
     table = Table(
         title=f"Seed parts on the near ring ({size}×{size}, {80 / size:.2f} mm/px): error %"
     )
     for col in ("part", "solver", "width", "length", "height", "radius", "iterations", "s"):
         table.add_column(col, justify="left" if col in ("part", "solver") else "right")
-    for part in PARTS:
+    for part in parts:
         scan = sim.simulate_ps_scan(part, rig=rig, seed=0)
         for name, near in (("distant", False), ("near", True)):
             t0 = time.perf_counter()
-            rec = pipeline.reconstruct_ps(scan, near_light=near)
+            try:
+                rec = pipeline.reconstruct_ps(scan, near_light=near)
+            except LumiformError as exc:  # reported in the table, not hidden
+                console.print(f"[red]{part} {name}: the solve failed: {exc}[/red]")
+                table.add_row(part, name, "failed", "failed", "failed", "–", "–", "–")
+                continue
             seconds = time.perf_counter() - t0
             try:
                 err = _errors(part, rec.heightmap)
@@ -150,7 +157,9 @@ def robust_table(console: Console, size: int) -> None:
     cases = {
         "as recorded": [0.0] * len(spheres),
         "all +0.5 mm": [0.5] * len(spheres),
-        "±0.5 mm alternately": [0.5 * (-1) ** i for i in range(len(spheres))],
+        "+0.5 mm on the base, −0.5 mm on the spacer": [
+            0.5 if supports[r] == 0.0 else -0.5 for r in spheres
+        ],
     }
     for label, errors in cases.items():
         cal = calibrate_segment_ring(
@@ -276,12 +285,17 @@ def main(argv: list[str]) -> None:
         i = argv.index("--size")
         size = int(argv[i + 1])
         argv = argv[:i] + argv[i + 2 :]
+    parts = PARTS
+    if "--parts" in argv:
+        i = argv.index("--parts")
+        parts = tuple(argv[i + 1].split(","))
+        argv = argv[:i] + argv[i + 2 :]
     sections = set(argv) or {"near", "robust", "speed", "diligent"}
     unknown = sections - {"near", "robust", "speed", "diligent"}
     if unknown:
         raise SystemExit(f"unknown sections {sorted(unknown)}; use near, robust, speed, diligent")
     if "near" in sections:
-        near_table(console, size)
+        near_table(console, size, parts)
     if "robust" in sections:
         robust_table(console, size)
     if "speed" in sections:

@@ -33,7 +33,9 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def scan_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("cli") / "scan"
-    assert main(["simulate", "ps", "--part", "pyramid-20", "--out", str(out)]) == 0
+    # the distant ring keeps these CLI tests fast; the demo test runs the near one
+    args = ["simulate", "ps", "--part", "pyramid-20", "--mode", "distant", "--out", str(out)]
+    assert main(args) == 0
     return out
 
 
@@ -43,11 +45,16 @@ def test_version():
 
 
 def test_demo_writes_results(tmp_path):
-    """The README's demo: results.json holds width/length/height with the seed's error %."""
+    """The README's demo: results.json holds width/length/height with the seed's error %.
+
+    With the distant ring (5 s); the near one, the default, is tested in
+    tests/test_pipeline.py through :func:`lumiform.pipeline.run_demo`.
+    """
     out = tmp_path / "demo"
-    result = run_cli("demo", "--out", str(out))
+    result = run_cli("demo", "--mode", "distant", "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "Width" in result.stdout and "Height" in result.stdout
+    assert "lights calibrated from the chrome sphere" in result.stdout
     results = json.loads((out / "results.json").read_text())
     for name in ("width", "length", "height"):
         row = results["measurements"][name]

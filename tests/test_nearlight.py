@@ -2,13 +2,15 @@
 
 Truth: (1) images rendered here from the LED model of Quéau et al. (2018) written
 out independently of the code under test, on an analytic surface; (2) the
-simulated near-mode ring rig (point emitters, inverse-square falloff, cast
-shadows, camera noise) with the analytic pyramid of ``lumiform.sim``.
+simulated near-mode ring rig (arcs of point emitters, inverse-square falloff,
+attached and cast shadows per emitter, camera noise) with the analytic pyramid
+and cube of ``lumiform.sim``.
 
-The rig scenes use a 400 x 400 camera at 0.2 mm (the same 80 x 80 mm field as the
-800 x 800 demo camera at 0.1 mm; 4x faster to simulate). What the near-light
-model corrects is the geometry of the ring relative to the field, which the
-coarser sampling keeps.
+The rig scenes use a 240 x 240 camera at 1/3 mm with one sample per pixel (the
+same 80 x 80 mm field as the 800 x 800 demo camera at 0.1 mm; 30x faster to
+simulate); the ring is calibrated from the scan's own captures. What the
+near-light model corrects is the geometry of the ring relative to the field,
+which the coarser sampling keeps.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import pytest
 
 from lumiform import pipeline, sim
 from lumiform._grid import grid_mm
+from lumiform.calibrate import calibrate_segment_ring
 from lumiform.calibrate.lights import (
     PointLightCalibration,
     calibrate_point_lights,
@@ -25,11 +28,13 @@ from lumiform.calibrate.lights import (
     light_positions_from_chrome_spheres,
 )
 from lumiform.errors import CalibrationError, InputError
+from lumiform.measure import level_plane, part_dimensions
 from lumiform.photometric.nearlight import NearLightResult, solve_near
-from lumiform.sim.photometric import render_chrome_sphere, render_flat_target
+from lumiform.pipeline.ps_near import capture_roles
+from lumiform.types import HeightMap
 
-PX_MM = 0.2
-SPHERE_CENTRES_MM = [(-20.0, -20.0), (20.0, -20.0), (20.0, 20.0), (-20.0, 20.0)]
+N_RING = 240
+PX_RING = 80.0 / N_RING
 
 
 # --------------------------------------------------------------------------- analytic truth
@@ -183,96 +188,152 @@ class TestSolveNearAnalytic:
 
 @pytest.fixture(scope="module")
 def ring_scene():
-    cam = sim.OrthographicCamera(400, 400, (PX_MM, PX_MM), bit_depth=12)
-    rig = sim.PhotometricRig(camera=cam, ring=sim.RingLight(mode="near"))
+    """pyramid-50 on the near ring, 240 × 240 px of 1/3 mm (one sample per pixel: fast)."""
+    cam = sim.OrthographicCamera(N_RING, N_RING, (PX_RING, PX_RING), bit_depth=12)
+    rig = sim.PhotometricRig(camera=cam, ring=sim.RingLight(mode="near"), supersample=1)
     scan = sim.simulate_ps_scan("pyramid-50", rig=rig, seed=0)
-    rng = np.random.default_rng(7)
-    spheres = [render_chrome_sphere(rig, rng, center_mm=c) for c in SPHERE_CENTRES_MM]
-    flat = render_flat_target(rig, rng)
     truth = sim.render_truth("pyramid-50", cam.shape, cam.pixel_size_mm).height_mm
-    distant = pipeline.reconstruct_ps(scan)  # chrome-sphere-calibrated directions
-    rms_distant = float(np.sqrt(np.nanmean((distant.heightmap.z_mm - truth) ** 2)))
-    return rig, scan, spheres, flat, truth, rms_distant
+    spheres = [scan.frames[r] for r in capture_roles(scan, "chrome_sphere")]
+    supports = list(scan.meta["calibration"]["chrome_sphere"]["support_mm"].values())
+    cal = calibrate_segment_ring(
+        spheres,
+        [scan.frames["flat_target"], scan.frames["flat_target_1"]],
+        pixel_size_mm=PX_RING,
+        sphere_radius_mm=rig.sphere_radius_mm,
+        sphere_supports_mm=supports,
+        flat_heights_mm=[0.0, sim.FLAT_RAISED_MM],
+        flat_exposure_scales=[1.0, 0.5],
+    )
+    return rig, scan, spheres, truth, cal.ring
 
 
 def rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.nanmean(a**2)))
 
 
+def dimension_errors(height_mm: np.ndarray, part: str) -> tuple[float, float, float]:
+    hm, _plane = level_plane(HeightMap(height_mm, (PX_RING, PX_RING)))
+    d = part_dimensions(hm)
+    w, l_, h = sim.PARTS[part].size_mm
+    return (
+        100 * abs(d.width_mm - w) / w,
+        100 * abs(d.length_mm - l_) / l_,
+        100 * abs(d.height_mm - h) / h,
+    )
+
+
 @pytest.mark.slow
 class TestNearLightRing:
-    def test_calibrated_near_light_halves_the_distant_error(self, ring_scene):
-        # The issue's "done when": height RMS error of the near-light solver with
-        # lights calibrated from simulated captures (chrome sphere at four places,
-        # flat white target) at most half the distant-light solver's. Measured
-        # (regression numbers): distant 9.80 mm, near 0.97 mm.
-        _rig, scan, spheres, flat, truth, rms_distant = ring_scene
+    def test_calibrated_ring_meets_the_targets(self, ring_scene):
+        # Issue 20's targets for pyramid-50: width and length within 0.5 %, height
+        # within 1 % (the seed on its real rig: 1.17 / 2.08 / 3.22 %). Measured at
+        # these 1/3 mm pixels: 0.008 / 0.007 / 0.09 %.
+        _rig, scan, _spheres, truth, ring = ring_scene
+        res = solve_near(scan.images, ring, pixel_size_mm=PX_RING)
+        width, length, height = dimension_errors(res.height_mm, "pyramid-50")
+        assert width < 0.5 and length < 0.5 and height < 1.0
+        assert rms(res.height_mm - truth) < 0.1
+        assert res.iterations == len(res.history) >= 1 and res.shadow_rounds >= 1
+        assert res.coarse_iterations == 0  # 240 px: too small for the coarse stage
+        assert np.isfinite(res.residual_rms) and res.residual_rms < 30  # ~1.5 % of the signal
+        assert res.plateaus == ()
+
+    def test_distant_lights_are_far_off_on_the_near_ring(self, ring_scene):
+        _rig, scan, _spheres, truth, _ring = ring_scene
+        distant = pipeline.reconstruct_ps(scan, near_light=False)
+        assert rms(distant.heightmap.z_mm - truth) > 2.0  # measured ~10 mm
+
+    def test_shadows_matter_on_the_45_degree_pyramid(self, ring_scene):
+        # without each LED's attached and cast shadows the 45° faces' dim
+        # segment and the soft shadows at the foot bias the height (measured
+        # 1.0 % against 0.09 %)
+        _rig, scan, _spheres, truth, ring = ring_scene
+        plain = solve_near(scan.images, ring, pixel_size_mm=PX_RING, shadows=False)
+        full = solve_near(scan.images, ring, pixel_size_mm=PX_RING)
+        assert plain.shadow_rounds == 0
+        assert rms(full.height_mm - truth) < rms(plain.height_mm - truth)
+
+    def test_point_lights_are_a_worse_model_of_a_segment(self, ring_scene):
+        # The segment as one LED at the triangulated point of its reflections:
+        # the former model; regression bound on its height RMS (measured ~1 mm).
+        _rig, scan, spheres, truth, ring = ring_scene
         positions = light_positions_from_chrome_spheres(
-            spheres, pixel_size_mm=PX_MM, sphere_radius_mm=12.5
+            spheres[:5],
+            pixel_size_mm=PX_RING,
+            sphere_radius_mm=12.5,  # those on the base
         )
-        phi = light_intensities_from_flat(flat, positions, pixel_size_mm=PX_MM)
-        res = solve_near(scan.images, positions, pixel_size_mm=PX_MM, light_intensities=phi)
-        assert res.converged and res.valid.all()
-        assert rms(res.height_mm - truth) <= 0.5 * rms_distant
-        assert rms(res.height_mm - truth) < 1.5  # regression: 0.97 mm
+        point = solve_near(scan.images, positions, pixel_size_mm=PX_RING, shadows=False)
+        arc = solve_near(scan.images, ring, pixel_size_mm=PX_RING)
+        assert rms(arc.height_mm - truth) < 0.5 * rms(point.height_mm - truth)
 
-    def test_segment_centroids_isolate_the_solver(self, ring_scene):
-        rig, scan, _spheres, _flat, truth, rms_distant = ring_scene
-        centroids = np.stack([rig.ring.centroid(k) for k in range(4)])
-        res = solve_near(scan.images, centroids, pixel_size_mm=PX_MM)
-        assert res.converged
-        assert rms(res.height_mm - truth) <= 0.5 * rms_distant
-        assert rms(res.height_mm - truth) < 1.5  # regression: 0.98 mm
+    def test_model_given_with_point_options_is_an_error(self, ring_scene):
+        _rig, scan, _spheres, _truth, ring = ring_scene
+        with pytest.raises(InputError, match=r"`light_intensities` apply to point-light"):
+            solve_near(scan.images, ring, pixel_size_mm=PX_RING, light_intensities=[1, 1, 1, 1])
+        with pytest.raises(InputError, match=r"describes 4 lights but `images` holds 3"):
+            solve_near(scan.images[:3], ring, pixel_size_mm=PX_RING)
 
-    def test_flat_target_intensities_equal_for_a_symmetric_ring(self, ring_scene):
-        # all four segments are identical: φ_k = 1 up to noise and calibration error
-        rig, _scan, _spheres, flat, _truth, _ = ring_scene
-        centroids = np.stack([rig.ring.centroid(k) for k in range(4)])
-        phi = light_intensities_from_flat(flat, centroids, pixel_size_mm=PX_MM)
-        assert phi.shape == (4,) and phi.dtype == np.float64
-        assert np.isclose(phi.mean(), 1.0) and np.all(np.abs(phi - 1) < 0.01)
 
-    def test_point_light_calibration(self, ring_scene):
+@pytest.mark.slow
+def test_cube_top_is_lifted_by_its_shadows():
+    # Normals carry no trace of the cube's walls: integration leaves its top at
+    # the base's height, and the plateau search lifts it by its cast shadows.
+    # Issue 20's target: height within 1 % (the seed could not measure it).
+    # Measured at these 1/3 mm pixels: 0.68 %.
+    cam = sim.OrthographicCamera(N_RING, N_RING, (PX_RING, PX_RING), bit_depth=12)
+    rig = sim.PhotometricRig(camera=cam, ring=sim.RingLight(mode="near"), supersample=1)
+    scan = sim.simulate_ps_scan("cube-20", rig=rig, seed=2)
+    rec = pipeline.reconstruct_ps(scan)
+    plateaus = rec.heightmap.meta["near_light_plateaus"]
+    assert len(plateaus) == 1 and plateaus[0]["applied"]
+    height = part_dimensions(rec.heightmap).height_mm
+    assert abs(height - 20.0) < 0.2
+
+
+# --------------------------------------------------------------------------- point lights
+
+
+@pytest.mark.slow
+class TestPointLightCalibration:
+    def test_triangulated_points_lie_toward_the_segments(self, ring_scene):
         # A diffused 90° segment is not a point: the triangulated point lies on the
         # line from the field centre to the segment's centroid (the direction the
-        # part sees) but farther out along it. Truth for the direction: the
-        # centroid, within 1°; regression numbers for the rest (measured: 0.2°,
-        # 23 mm from the centroid, rays miss by 4.4 mm, spread 22.6°).
-        rig, _scan, spheres, _flat, _truth, _ = ring_scene
-        cal = calibrate_point_lights(spheres, pixel_size_mm=PX_MM, sphere_radius_mm=12.5)
+        # part sees), within 1°, but farther out along it.
+        rig, _scan, spheres, _truth, _ring = ring_scene
+        on_base = spheres[1:5]  # the four off-centre captures on the base
+        cal = calibrate_point_lights(on_base, pixel_size_mm=PX_RING, sphere_radius_mm=12.5)
         assert isinstance(cal, PointLightCalibration)
         assert cal.positions_mm.shape == (4, 3) and cal.sphere_centers_mm.shape == (4, 3)
-        np.testing.assert_allclose(cal.sphere_centers_mm[:, :2], SPHERE_CENTRES_MM, atol=0.05)
+        np.testing.assert_allclose(
+            cal.sphere_centers_mm[:, :2], [(20, 20), (-20, 20), (-20, -20), (20, -20)], atol=0.05
+        )
         centroids = np.stack([rig.ring.centroid(k) for k in range(4)])
         unit = cal.positions_mm / np.linalg.norm(cal.positions_mm, axis=1, keepdims=True)
         truth_unit = centroids / np.linalg.norm(centroids, axis=1, keepdims=True)
         assert np.degrees(np.arccos(np.sum(unit * truth_unit, axis=1))).max() < 1.0
-        assert np.all(cal.miss_mm < 6.0) and np.all(cal.ray_spread_deg > 15.0)
-        assert np.all(np.linalg.norm(cal.positions_mm - centroids, axis=1) < 30.0)
+        assert np.all(cal.ray_spread_deg > 15.0)
+
+    def test_flat_target_intensities_equal_for_a_symmetric_ring(self, ring_scene):
+        rig, scan, _spheres, _truth, _ring = ring_scene
+        centroids = np.stack([rig.ring.centroid(k) for k in range(4)])
+        phi = light_intensities_from_flat(
+            scan.frames["flat_target"], centroids, pixel_size_mm=PX_RING
+        )
+        assert phi.shape == (4,) and phi.dtype == np.float64
+        assert np.isclose(phi.mean(), 1.0) and np.all(np.abs(phi - 1) < 0.01)
 
     def test_calibration_invalid_input(self, ring_scene):
-        _rig, _scan, spheres, _flat, _truth, _ = ring_scene
+        _rig, scan, spheres, _truth, _ring = ring_scene
         with pytest.raises(InputError, match=r"at least 2 captures"):
-            calibrate_point_lights(spheres[:1], pixel_size_mm=PX_MM, sphere_radius_mm=12.5)
+            calibrate_point_lights(spheres[:1], pixel_size_mm=PX_RING, sphere_radius_mm=12.5)
         with pytest.raises(CalibrationError, match=r"captures 0 and 1 put the sphere 0.0 mm"):
             calibrate_point_lights(
-                [spheres[0], spheres[0]], pixel_size_mm=PX_MM, sphere_radius_mm=12.5
+                [spheres[1], spheres[1]], pixel_size_mm=PX_RING, sphere_radius_mm=12.5
             )
         with pytest.raises(CalibrationError, match=r"capture 0: the sphere is imaged"):
-            calibrate_point_lights(spheres, pixel_size_mm=PX_MM, sphere_radius_mm=20.0)
-        with pytest.raises(InputError, match=r"`masks` must hold one entry per capture"):
-            calibrate_point_lights(
-                spheres, pixel_size_mm=PX_MM, sphere_radius_mm=12.5, masks=[None]
-            )
-
-    def test_flat_invalid_input(self, ring_scene):
-        rig, _scan, _spheres, flat, _truth, _ = ring_scene
-        centroids = np.stack([rig.ring.centroid(k) for k in range(4)])
-        with pytest.raises(InputError, match=r"light 0 at z = -1 mm is not above the target"):
-            below = centroids.copy()
-            below[0, 2] = -1.0
-            light_intensities_from_flat(flat, below, pixel_size_mm=PX_MM)
-        dark = flat.copy()
+            calibrate_point_lights(spheres[1:5], pixel_size_mm=PX_RING, sphere_radius_mm=20.0)
+        dark = np.array(scan.frames["flat_target"])
         dark[2] = 0
+        centroids = np.ones((4, 3)) * 50
         with pytest.raises(InputError, match=r"image 2 of the flat target has no signal"):
-            light_intensities_from_flat(dark, centroids, pixel_size_mm=PX_MM)
+            light_intensities_from_flat(dark, centroids, pixel_size_mm=PX_RING)

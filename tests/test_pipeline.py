@@ -17,6 +17,7 @@ from lumiform.types import Scan
 
 @pytest.fixture(scope="module")
 def demo():
+    # the near ring, calibrated from the scan's spheres and flats (~30 s of CPU)
     return pipeline.run_demo(seed=0)
 
 
@@ -26,8 +27,12 @@ def small_rig(**ring) -> sim.PhotometricRig:
     return sim.PhotometricRig(camera=camera, ring=sim.RingLight(**ring), sphere_radius_mm=10.0)
 
 
+@pytest.mark.slow
 def test_demo_meets_the_issue_tolerances(demo):
-    """Issue #2: width and length within 0.5 %, height within 1 % (seed: 1.17/2.08/3.22 %)."""
+    """Issues 2 and 20: width and length within 0.5 %, height within 1 %, on the near ring.
+
+    The seed on its real rig: 1.17 / 2.08 / 3.22 %; measured here 0.034 / 0.035 / 0.156 %.
+    """
     table = demo.table
     assert table["width"]["true_mm"] == 50.0 and table["height"]["true_mm"] == 25.0
     assert table["width"]["error_pct"] <= 0.5
@@ -35,21 +40,26 @@ def test_demo_meets_the_issue_tolerances(demo):
     assert table["height"]["error_pct"] <= 1.0
 
 
-def test_demo_lights_come_from_the_chrome_sphere(demo):
-    assert demo.reconstruction.light_source == "chrome_sphere"
+@pytest.mark.slow
+def test_demo_ring_comes_from_the_calibration_captures(demo):
+    assert demo.scan.meta["lights"]["model_mode"] == "near"
+    assert demo.reconstruction.light_source == "segmented_ring"
     assert "directions" not in demo.scan.meta["lights"]
-    # sub-pixel highlight on a 125 px sphere: a few hundredths of a degree
-    assert demo.light_error_deg < 0.1
+    # field centre to each calibrated segment's centroid: measured 0.10°
+    assert demo.light_error_deg < 0.3
 
 
+@pytest.mark.slow
 def test_demo_heightmap_matches_truth(demo):
-    """Point-wise height error on the part: RMS below 0.1 mm (noise + LS + integration)."""
+    """Point-wise height error on the part: RMS below 0.1 mm (noise, light model, integration)."""
     hm = demo.reconstruction.heightmap
     truth = sim.render_truth("pyramid-50", hm.shape, hm.pixel_size_mm)
     err = hm.z_mm - truth.height_mm
     assert np.sqrt(np.mean(err[truth.mask] ** 2)) < 0.1
     assert abs(np.mean(err[~truth.mask])) < 0.02  # leveled base at 0
-    assert hm.meta["integration"] == "dct" and hm.meta["lights_from"] == "chrome_sphere"
+    assert hm.meta["integration"] == "dct"
+    assert hm.meta["lights_from"] == "chrome_spheres_and_flat"
+    assert hm.meta["near_light_iterations"] >= 1
 
 
 @pytest.mark.parametrize(
@@ -122,29 +132,39 @@ def test_wrong_modality():
 
 
 @pytest.mark.slow
-def test_near_light_reconstruction_halves_the_distant_error():
-    """Issue #3: on the near-light ring, near-light PS is at least twice as accurate.
+def test_near_light_reconstruction_beats_the_distant_one():
+    """Issues 3 and 20: on the near ring a near scan reconstructs by near light by default.
 
-    Same scan for both: 400×400 px at 0.2 mm (the 80 mm demo field), the ring 100 mm
-    above the base, lights calibrated from the simulated spheres (never the truth).
+    240 × 240 px at 1/3 mm (the 80 mm demo field, one sample per pixel: fast), the
+    ring 100 mm above the base, calibrated from the scan's spheres and flats (never
+    the truth). Bounds on the part's height RMS: near below 0.2 mm, distant above
+    2 mm (the distant solver's error on this ring is tens of percent).
     """
-    camera = sim.OrthographicCamera(400, 400, (0.2, 0.2))
-    rig = sim.PhotometricRig(camera=camera, ring=sim.RingLight(mode="near"))
-    scan = sim.simulate_ps_scan("pyramid-50", rig=rig, seed=4, near_light_calibration=True)
+    px = 80.0 / 240
+    camera = sim.OrthographicCamera(240, 240, (px, px), bit_depth=12)
+    rig = sim.PhotometricRig(camera=camera, ring=sim.RingLight(mode="near"), supersample=1)
+    scan = sim.simulate_ps_scan("pyramid-50", rig=rig, seed=4)
     truth = sim.render_truth("pyramid-50", camera.shape, camera.pixel_size_mm)
 
     def rms(rec):
         err = rec.heightmap.z_mm - truth.height_mm
         return float(np.sqrt(np.nanmean(err[truth.mask] ** 2)))
 
-    distant = pipeline.reconstruct_ps(scan)
-    near = pipeline.reconstruct_ps(scan, near_light=True)
-    assert near.light_source == "chrome_spheres" and near.light_positions_mm.shape == (4, 3)
+    distant = pipeline.reconstruct_ps(scan, near_light=False)
+    near = pipeline.reconstruct_ps(scan)
+    assert distant.light_source == "chrome_sphere"
+    assert near.light_source == "segmented_ring" and near.light_positions_mm is None
     assert near.heightmap.meta["photometric_method"] == "near-light"
-    assert rms(near) <= 0.5 * rms(distant), (rms(near), rms(distant))
+    assert near.heightmap.meta["near_light_iterations"] >= 1
+    assert rms(near) < 0.2 and rms(distant) > 2.0, (rms(near), rms(distant))
 
 
 def test_near_light_needs_spheres_at_several_positions():
     scan = sim.simulate_ps_scan("pyramid-20", rig=small_rig(), seed=7)
     with pytest.raises(CalibrationError, match="two or more positions"):
         pipeline.reconstruct_ps(scan, near_light=True)
+
+
+def test_demo_mode_is_checked():
+    with pytest.raises(InputError, match=r"`mode`"):
+        pipeline.run_demo(mode="far")

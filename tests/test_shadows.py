@@ -54,7 +54,8 @@ def test_simulated_cube_height():
     about half a pixel short: 19.91 mm is measured (a −0.43 % bias of the simulator,
     not of the estimator — see the analytic test above).
     """
-    scan = lf.sim.simulate_ps_scan("cube-20", seed=0)
+    rig = lf.sim.PhotometricRig(ring=lf.sim.RingLight(mode="distant"))
+    scan = lf.sim.simulate_ps_scan("cube-20", rig=rig, seed=0)
     dirs = lf.calibrate.lights_from_chrome_sphere(scan.frames["chrome_sphere"])
     res = heights_from_shadows(scan.images, dirs, pixel_size_mm=(0.1, 0.1))
     assert res.height_mm == pytest.approx(20.0, rel=0.005)

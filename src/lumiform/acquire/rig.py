@@ -225,8 +225,7 @@ def _photometric_rig(
             n_segments=light.get("n_segments", ring.n_segments),
             emitters_per_segment=ring.emitters_per_segment,
             radial_rows=ring.radial_rows,
-            # the station captures no near-light calibration targets yet: distant
-            mode=light.get("mode", "distant"),
+            mode=light.get("mode", ring.mode),
         ),
         part_material=Material(
             albedo=scene.get("part_albedo", base.part_material.albedo),

@@ -32,13 +32,7 @@ import numpy as np
 from lumiform._checks import check_choice, check_positive
 from lumiform.acquire.protocols import TRIGGER_MODES, Frame, StrobeTiming
 from lumiform.errors import DeviceError, InputError
-from lumiform.sim import (
-    PhotometricRig,
-    RingLight,
-    get_part,
-    render_chrome_sphere,
-    render_photometric,
-)
+from lumiform.sim import PhotometricRig, get_part, render_chrome_sphere, render_photometric
 
 __all__ = [
     "EXPOSURE_RANGE_US",
@@ -134,9 +128,7 @@ class SimulatedScene:
     ) -> None:
         self.part = get_part(part)
         self.part_name = part
-        # distant by default: the station does not yet capture the near-light
-        # calibration targets (spheres at several places, flats at two heights)
-        self.rig = rig or PhotometricRig(ring=RingLight(mode="distant"))
+        self.rig = rig or PhotometricRig()
         self.seed = int(seed)
         self.faults = tuple(faults)
         self.role = "part"

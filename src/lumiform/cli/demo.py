@@ -36,6 +36,14 @@ def demo(
     ] = None,
     part: Annotated[str, typer.Option(help="Part of the library.")] = "pyramid-50",
     seed: Annotated[int, typer.Option(help="Noise seed.")] = 0,
+    mode: Annotated[
+        str,
+        typer.Option(
+            help="Ring-light model of the photometric demo: near (the SL-120W's arcs of LEDs "
+            "at the working distance, near-light reconstruction) or distant (four ideal "
+            "distant lights, classic photometric stereo)."
+        ),
+    ] = "near",
     parts: Annotated[
         int | None, typer.Option("--parts", help="inspection: parts to inspect (default 10).")
     ] = None,
@@ -51,8 +59,10 @@ def demo(
     from lumiform import pipeline
 
     if what == "inspection":
-        if part != "pyramid-50":
-            raise InputError("`--part` applies to the photometric demo only; drop it.")
+        if part != "pyramid-50" or mode != "near":
+            raise InputError(
+                "`--part` and `--mode` apply to the photometric demo only; drop them."
+            )
         _demo_inspection(out or Path("demo-inspection"), parts, seed, overwrite, as_json)
         return
     if what is not None:
@@ -62,14 +72,19 @@ def demo(
     if parts is not None:
         raise InputError("`--parts` applies to `lumiform demo inspection` only.")
     with err_console.status("running the demo…") as status:
-        result = pipeline.run_demo(part=part, seed=seed, progress=_progress(status))
+        result = pipeline.run_demo(part=part, seed=seed, mode=mode, progress=_progress(status))
         if out is not None:
             pipeline.write_reconstruction(
                 out,
                 result.reconstruction,
                 result.table,
                 overwrite=overwrite,
-                extra={"part": part, "seed": seed, "light_error_deg": result.light_error_deg},
+                extra={
+                    "part": part,
+                    "seed": seed,
+                    "ring_mode": mode,
+                    "light_error_deg": result.light_error_deg,
+                },
             )
     if as_json:
         out_console.print_json(json.dumps({"measurements": result.table}))

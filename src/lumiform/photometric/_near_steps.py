@@ -180,11 +180,14 @@ def _apply_levels(z: np.ndarray, levels: list[tuple[np.ndarray, float]]) -> np.n
     ``levels`` holds ``(weights, level_mm)``: weights 1 on the plateau's core
     and ½ on its rim (:func:`lumiform.photometric.plateaus.lift_weights`). A
     freshly integrated `z` puts a block's top near the base around it; the
-    lift ``(level − mean(z[core])) · weights`` puts it back.
+    lift ``(level − mean(z[core])) · weights`` puts it back (the mean over the
+    core's finite heights: an unsolved pixel must not spread NaN over the map).
     """
     for weights, level in levels:
-        core = weights == 1.0
-        z = z + (level - float(np.mean(z[core]))) * weights
+        core = z[weights == 1.0]
+        core = core[np.isfinite(core)]  # pixels not solved this round hold no height
+        if core.size:
+            z = z + (level - float(np.mean(core))) * weights
     return z
 
 
@@ -316,6 +319,8 @@ def _shadow_rounds(
     """Alternations with every emitter's shadows modelled from the current surface."""
     change = np.inf
     done = 0
+    if rounds <= 0:
+        return z, change, 0
     m, _res, _drop = _table_pass(work, z, region, grid, field, drop_tol)
     for _ in range(rounds):
         done += 1

@@ -15,7 +15,7 @@ vector* ``V_k(P) = Σ_e w_e (n_s·(−d_e))^μ d_e / r_e²``.
   diffused arc of LEDs), integrated by quadrature: ``n_arc`` points along the
   arc times ``n_radial`` Gauss–Legendre points across the annulus, weighted by
   area and by a radial radiance profile ``(r / r_mid)^β``. Its parameters are
-  what a plant calibrates (:mod:`lumiform.calibrate.ring`): the ring's centre,
+  what a plant calibrates (:mod:`lumiform.calibrate.segment_ring`): the ring's centre,
   height and tilt and the segments' edges from chrome-sphere reflections, the
   intensities, ``μ`` and ``β`` from a flat target at two heights.
 * :class:`PointLights` — one LED per light (the model of Quéau et al. 2018).

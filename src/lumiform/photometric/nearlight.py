@@ -258,7 +258,7 @@ def solve_near(
         One gray image per light (K >= 3), any real dtype, linear in
         irradiance; not modified.
     lights : SegmentedRing, PointLights, LightField or array_like (K, 3)
-        The lights: a calibrated ring (:func:`lumiform.calibrate.calibrate_ring`),
+        The lights: a calibrated ring (:func:`lumiform.calibrate.calibrate_segment_ring`),
         point LEDs, a :class:`~lumiform.photometric.lightmodel.LightField`
         tabulated from either (reused across images of one rig), or LED
         positions in mm (scene frame: x right, y up, origin at the image
@@ -420,6 +420,7 @@ def solve_near(
     levels: list[tuple[np.ndarray, float]] = []
     z = np.full((H, W), z_base)
     coarse_done: list[tuple[float, float]] = []
+    change = np.inf
     rounds = 0
     found: tuple[PlateauOffset, ...] = ()
     factor = _COARSE if min(H, W) >= 64 * _COARSE else 1
@@ -482,6 +483,7 @@ def solve_near(
                 history=history,
             )
         # a few shadow rounds first: a hidden step leaves shadows that no round explains
+        previous = change if not started else np.inf
         z, change, rounds = _shadow_rounds(
             work,
             region,
@@ -494,10 +496,12 @@ def solve_near(
             drop_tol,
             levels,
             history,
-            min(_PLATEAU_ROUNDS, iterations),
+            min(_PLATEAU_ROUNDS, iterations - len(history)),
             tol,
         )
-        if plateaus:
+        if rounds == 0:
+            change = previous  # the budget went to the table passes
+        if plateaus and rounds:
             found, new_levels = find_plateaus(
                 work, z, region, grid, field, min_step_mm=step_min, shadow_tol=drop_tol
             )
@@ -506,7 +510,7 @@ def solve_near(
                     break
                 # lifts come as offsets from the present z: turn them into levels
                 levels[:] = [
-                    (weights, float(np.mean(z[weights == 1.0])) + offset)
+                    (weights, float(np.nanmean(z[weights == 1.0])) + offset)
                     for weights, offset in new_levels
                 ]
                 z = _apply_levels(z, levels)
@@ -522,7 +526,7 @@ def solve_near(
                     drop_tol,
                     levels,
                     history,
-                    _PLATEAU_ROUNDS,
+                    min(_PLATEAU_ROUNDS, max(iterations - len(history), 1)),
                     tol,
                 )
                 rounds += more
@@ -542,7 +546,7 @@ def solve_near(
                     PlateauOffset(r.pixels, first.offset_mm + r.offset_mm, r.sigma_mm, True)
                     for r, first in zip(refined, found, strict=True)
                 )
-        if not levels and change >= max(tol, _SHADOW_TOL_MM) and rounds < iterations:
+        if not levels and change >= max(tol, _SHADOW_TOL_MM) and len(history) < iterations:
             z, change, more = _shadow_rounds(
                 work,
                 region,
@@ -555,7 +559,7 @@ def solve_near(
                 drop_tol,
                 levels,
                 history,
-                min(_SHADOW_ROUNDS - rounds, iterations - rounds),
+                min(_SHADOW_ROUNDS - rounds, iterations - len(history)),
                 tol,
             )
             rounds += more

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lumiform import measure
+from lumiform._checks import check_choice
 from lumiform.measure import PartDimensions
 from lumiform.pipeline.ps import (
     Progress,
@@ -39,7 +40,7 @@ class DemoResult:
 
 
 def run_demo(
-    *, part: str = "pyramid-50", seed: int = 0, progress: Progress = _quiet
+    *, part: str = "pyramid-50", seed: int = 0, mode: str = "near", progress: Progress = _quiet
 ) -> DemoResult:
     """The seed's experiment on the simulated rig, end to end.
 
@@ -51,6 +52,19 @@ def run_demo(
     near-light photometric stereo, levels, measures and compares with the
     nominal size (seed Table 7, Eq. 34).
 
+    Parameters
+    ----------
+    part : str
+        Part of :data:`lumiform.sim.PARTS`.
+    seed : int
+        Seed of the camera noise.
+    mode : {"near", "distant"}
+        The ring's model: ``"near"`` (default) as above; ``"distant"`` four ideal
+        distant lights calibrated from the centred chrome sphere and classic
+        photometric stereo (the idealisation).
+    progress : callable
+        Called with a message at each stage.
+
     Returns
     -------
     DemoResult
@@ -61,8 +75,9 @@ def run_demo(
     from lumiform import sim
 
     progress(f"simulating {part} on the 4-segment ring rig")
-    rig = sim.PhotometricRig()
-    scan = sim.simulate_ps_scan(part, rig=rig, seed=seed, near_light_calibration=True)
+    check_choice(mode, ("near", "distant"), "mode")
+    rig = sim.PhotometricRig(ring=sim.RingLight(mode=mode))
+    scan = sim.simulate_ps_scan(part, rig=rig, seed=seed)
     reconstruction = reconstruct_ps(scan, progress=progress)
     progress("measuring width, length and height")
     dims = measure.part_dimensions(reconstruction.heightmap)

@@ -166,9 +166,17 @@ def calibrate_near_lights(
         }
         directions = centroids / np.linalg.norm(centroids, axis=1, keepdims=True)
         return NearLights(ring, "segmented_ring", directions, meta)
-    progress(f"calibrating point lights from {len(spheres)} chrome-sphere captures")
+    # point lights are triangulated from spheres resting on the base
+    supports = _by_role(sphere_meta.get("support_mm"), spheres, 0.0, "chrome_sphere.support_mm")
+    on_base = [r for r, s in zip(spheres, supports, strict=True) if s == 0.0]
+    if len(on_base) < 2:
+        raise CalibrationError(
+            "point-light calibration needs the chrome sphere on the base at two or more "
+            f"places; the scan has {on_base or 'none'} (the others rest on spacers)."
+        )
+    progress(f"calibrating point lights from {len(on_base)} chrome-sphere captures")
     positions = calibrate.light_positions_from_chrome_spheres(
-        [scan.frames[r] for r in spheres],
+        [scan.frames[r] for r in on_base],
         pixel_size_mm=pixel_size_mm,
         sphere_radius_mm=float(radius),
     )

@@ -53,8 +53,9 @@ class RingLight:
     radial_rows : int
         Rows of emitters across the annulus width.
     mode : {"near", "distant"}
-        Rendering model; see the module docstring. Near (the physical ring) by
-        default; distant is the idealisation of classic photometric stereo.
+        Rendering model; see the module docstring. Distant (the idealisation
+        of classic photometric stereo) by default; near is the physical ring,
+        what ``lumiform simulate ps`` and the demo use.
 
     Examples
     --------
@@ -70,7 +71,7 @@ class RingLight:
     n_segments: int = 4
     emitters_per_segment: int = 16
     radial_rows: int = 2
-    mode: str = "near"
+    mode: str = "distant"
 
     def __post_init__(self) -> None:
         check_positive(self.inner_diameter_mm, "inner_diameter_mm", allow_zero=True)
