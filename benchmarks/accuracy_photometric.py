@@ -25,7 +25,8 @@ the chrome sphere's supports wrong by 0.5 mm: all 0.5 mm higher than recorded, a
 
 ``speed`` — a 4-image 1296 × 966 near-light reconstruction of the pyramid (the ring
 calibrated beforehand, as a station does once per rig): its light field built once,
-then ``solve_near`` timed (best of 3, wall clock, both cores), with and without the
+then ``solve_near`` timed (best of 3, wall clock and the process's CPU time over all
+its threads, with the load average: the machine is shared), with and without the
 per-emitter shadow rounds. Target: under 2 s.
 
 ``diligent`` — every folder under ``../shared/data/ps/`` (or ``$LUMIFORM_DATA/ps``) in
@@ -194,21 +195,27 @@ def speed_table(console: Console) -> None:
     t0 = time.perf_counter()
     field = LightField.from_model(cal.model, (H, W), (px, px))
     build = time.perf_counter() - t0
-    table = Table(title=f"Near-light solve of 4 images {W}×{H} (wall clock, best of 3)")
-    for col in ("stage", "s", "iterations"):
+    table = Table(
+        title=f"Near-light solve of 4 images {W}×{H} (best of 3; CPU: all threads, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+    )
+    for col in ("stage", "wall s", "CPU s", "iterations"):
         table.add_column(col, justify="left" if col == "stage" else "right")
-    table.add_row("light field (once per rig and camera)", f"{build:.2f}", "–")
+    table.add_row("light field (once per rig and camera)", f"{build:.2f}", "–", "–")
     solve_near(scan.images[:, :200, :200], field, pixel_size_mm=px)  # compile, warm up
     for label, kwargs in (
         ("solve_near, shadows", {}),
         ("solve_near, no shadow rounds", {"shadows": False}),
     ):
-        best = np.inf
+        best, best_cpu = np.inf, np.inf
         for _ in range(3):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = solve_near(scan.images, field, pixel_size_mm=px, **kwargs)
             best = min(best, time.perf_counter() - t0)
-        table.add_row(label, f"{best:.2f}", f"{res.coarse_iterations}+{res.iterations}")
+            best_cpu = min(best_cpu, time.process_time() - c0)
+        table.add_row(
+            label, f"{best:.2f}", f"{best_cpu:.2f}", f"{res.coarse_iterations}+{res.iterations}"
+        )
     console.print(table)
 
 
