@@ -168,3 +168,10 @@ def test_near_light_needs_spheres_at_several_positions():
 def test_demo_mode_is_checked():
     with pytest.raises(InputError, match=r"`mode`"):
         pipeline.run_demo(mode="far")
+
+
+def test_near_light_refuses_distant_directions():
+    scan = sim.simulate_ps_scan("pyramid-20", rig=small_rig(), seed=7)
+    dirs = sim.RingLight().distant_directions()
+    with pytest.raises(InputError, match=r"`light_dirs` are distant-light directions"):
+        pipeline.reconstruct_ps(scan, near_light=True, light_dirs=dirs)
