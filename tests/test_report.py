@@ -234,15 +234,15 @@ def test_failure_while_writing_leaves_nothing(tmp_path, inspected, monkeypatch):
     assert not target.exists() and not figures_folder(target).exists()
     assert list((tmp_path / "sub").iterdir()) == []
 
-    real_replace = os.replace
+    real_rename = os.rename
 
-    def failing_replace(src, dst):
+    def failing_rename(src, dst):  # the page is renamed in last, after its figures
         if str(dst).endswith(".html"):
             raise OSError(errno.EIO, "Input/output error")
-        return real_replace(src, dst)
+        return real_rename(src, dst)
 
     with monkeypatch.context() as m:
-        m.setattr(os, "replace", failing_replace)
+        m.setattr(os, "rename", failing_rename)
         with pytest.raises(InputError, match="Input/output error"):
             write_report(target, result, heightmap=meas)
     assert list((tmp_path / "sub").iterdir()) == []  # the new figures folder went too

@@ -19,13 +19,41 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from lumiform.errors import InputError
 
-__all__ = ["FileModel", "toml_line", "validate_file"]
+__all__ = [
+    "FileModel",
+    "NonNegative",
+    "Number",
+    "Positive",
+    "PositivePair",
+    "PositiveWhole",
+    "Text",
+    "Whole",
+    "toml_line",
+    "validate_file",
+]
+
+# Numbers in files are strict: a TOML/JSON number (an integer is taken as a real), never
+# text such as "0.1" or "5 mm", never a boolean; NaN and infinity are refused by FileModel.
+Number = Annotated[float, Strict()]
+"""A finite real number."""
+Positive = Annotated[float, Strict(), Field(gt=0)]
+"""A finite real number > 0 (a length, a pixel size, a radius)."""
+NonNegative = Annotated[float, Strict(), Field(ge=0)]
+"""A finite real number >= 0."""
+Whole = Annotated[int, Strict()]
+"""A whole number (not 2.0, not true)."""
+PositiveWhole = Annotated[int, Strict(), Field(ge=1)]
+"""A whole number >= 1 (a count, a size in pixels)."""
+PositivePair = tuple[Positive, Positive]
+"""Two numbers > 0, ``[dx, dy]`` (a pixel size)."""
+Text = Annotated[str, Strict(), Field(min_length=1)]
+"""Non-empty text."""
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -97,6 +125,14 @@ def _sentence(error: Mapping[str, Any]) -> str:
         return "is required but missing"
     if kind == "finite_number":
         return "must be a finite number (not NaN or infinity)"
+    if kind in ("tuple_type", "list_type"):
+        return "must be an array of values in brackets, such as [0.1, 0.1]"
+    if kind == "float_type":
+        return "must be a number (no quotes, no unit)"
+    if kind == "dict_type":
+        return "must be a table (a TOML [table] or a JSON object)"
+    if kind == "int_type":
+        return "must be a whole number (no quotes, no decimal point)"
     msg = msg.replace("Input should be", "must be").replace("Value error, ", "")
     return msg[0].lower() + msg[1:] if msg else "is not valid"
 

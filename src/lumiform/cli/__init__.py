@@ -1,9 +1,17 @@
 """The ``lumiform`` command: a thin shell over :mod:`lumiform.pipeline`.
 
 One module per command group; this one registers them and runs the program.
-Every error lumiform raises on purpose is printed as one line and the program
-exits with status 2; nothing else is caught, so a real bug still shows its
-traceback.
+The exit status is a contract (README, "Exit codes"):
+
+* 0 — success, or an inspection that PASSed;
+* 1 — an inspection that FAILed (a verdict; nothing else exits with 1);
+* 2 — an input or usage error: every error lumiform raises on purpose
+  (:class:`~lumiform.errors.LumiformError`) and every wrong option, printed as
+  one line naming the problem and the fix;
+* 3 — an internal error: any other exception (a bug) prints one line naming a
+  log file that holds the traceback (:func:`lumiform._crash.crash_report`),
+  so a crash never reads as a FAIL and never floods an operator's screen;
+* 130 — interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ import sys
 import typer
 from rich.markup import escape as rich_escape
 
+from lumiform._crash import EXIT_INPUT, EXIT_INTERNAL, crash_report
 from lumiform.cli import (  # noqa: F401  (each module registers its commands on import)
     acquire,
     calibrate,
@@ -37,18 +46,16 @@ __all__ = ["app", "main", "run"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the program; return its exit status (2 for a lumiform error)."""
+    """Run the program; return its exit status (0, 1 only for FAIL, 2 input, 3 internal)."""
     try:
         status = app(args=argv, standalone_mode=False)
     except LumiformError as err:
         # the message as text (a recipe's "[rig]" is not markup), on one line for logs
-        err_console.print(
-            f"[bold red]error:[/] {rich_escape(str(err))}", highlight=False, soft_wrap=True
-        )
-        return 2
+        _error_line(f"[bold red]error:[/] {rich_escape(_flat(str(err)))}")
+        return EXIT_INPUT
     except typer.Exit as exit_:
         return int(exit_.exit_code or 0)
-    except typer.Abort:
+    except (typer.Abort, KeyboardInterrupt):
         err_console.print("aborted")
         return 130
     except typer.TyperException as err:  # usage errors: wrong option, missing argument
@@ -56,10 +63,32 @@ def main(argv: list[str] | None = None) -> int:
         if callable(show):
             show()
         else:
-            err_console.print(f"error: {err.format_message()}", highlight=False)
-        return int(err.exit_code)
+            _error_line(f"error: {rich_escape(_flat(err.format_message()))}")
+        code = int(getattr(err, "exit_code", EXIT_INPUT))
+        return EXIT_INPUT if code in (0, 1) else code  # 1 is FAIL's alone
+    except SystemExit as exit_:  # a library calling sys.exit(); 1 must not read as FAIL
+        if exit_.code is None:
+            return 0
+        code = exit_.code if isinstance(exit_.code, int) else EXIT_INTERNAL
+        return EXIT_INTERNAL if code == 1 else code
+    except Exception as err:  # a bug: one line, the traceback in a log file
+        _error_line(rich_escape(crash_report(err, argv=_argv(argv))))
+        return EXIT_INTERNAL
     # without standalone mode, click returns the code of a typer.Exit raised inside
     return status if isinstance(status, int) else 0
+
+
+def _flat(text: str) -> str:
+    """A message on one line (a log line, a line controller's display)."""
+    return " ".join(text.split())
+
+
+def _error_line(markup: str) -> None:
+    err_console.print(markup, highlight=False, soft_wrap=True)
+
+
+def _argv(argv: list[str] | None) -> list[str]:
+    return ["lumiform", *(sys.argv[1:] if argv is None else argv)]
 
 
 def run() -> None:

@@ -7,17 +7,30 @@ a file system), flushed and ``fsync``-ed, then renamed into place with
 rename itself survives a power cut. A crash at any point leaves either the old
 content or the new one, plus at worst a temporary leftover.
 
-Temporary names start with a dot and contain ``.tmp`` (``.scan_01.3f9a1c.tmp``),
-so people and :func:`is_temporary_name` can tell them from real output.
+Temporary names start with a dot and contain ``.tmp``
+(``.scan_01.a1b2c3d4-4711-3f9a1c2e.tmp``: the name, the host, the writing
+process, a random tag), so people and :func:`is_temporary_name` can tell them
+from real output. A process killed while writing leaves its temporary behind;
+the next successful write into the same folder removes every temporary whose
+process (on this host) no longer runs (:func:`remove_stale_temporaries`), and
+never one a live process is still writing.
+
+:func:`replace_together` puts several files and folders in place as one unit
+(a report page and its figures folder): the *anchor* — the file whose presence
+means "complete" — is moved aside first and renamed in last, so a kill in
+between leaves no page at all rather than an old page beside new figures.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import re
 import secrets
 import shutil
-from collections.abc import Iterator
+import socket
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import BinaryIO
 
@@ -28,10 +41,16 @@ __all__ = [
     "atomic_folder",
     "atomic_write_bytes",
     "is_temporary_name",
+    "new_temporary",
+    "remove_stale_temporaries",
+    "replace_together",
     "temporary_leftovers",
 ]
 
 _TMP_SUFFIX = ".tmp"
+_HOST = hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:8]
+# .<name>.<host>-<pid>-<random>[.<kind>].tmp, as _temp_sibling writes them
+_OWNED = re.compile(r"^\..+\.([0-9a-f]{8})-([0-9]+)-[0-9a-f]{8}(?:\.[a-z]+)?\.tmp$")
 
 
 def is_temporary_name(name: str) -> bool:
@@ -80,9 +99,83 @@ def temporary_leftovers(path: str | os.PathLike[str]) -> list[Path]:
 
 
 def _temp_sibling(target: Path, kind: str = "") -> Path:
-    """Return a fresh temporary name next to `target`: ``.<name>.<random>[.kind].tmp``."""
+    """A fresh temporary name next to `target`: ``.<name>.<host>-<pid>-<random>[.kind].tmp``."""
     tag = f".{kind}" if kind else ""
-    return target.parent / f".{target.name}.{secrets.token_hex(4)}{tag}{_TMP_SUFFIX}"
+    owner = f"{_HOST}-{os.getpid()}-{secrets.token_hex(4)}"
+    return target.parent / f".{target.name}.{owner}{tag}{_TMP_SUFFIX}"
+
+
+def _process_runs(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # another user's process, or the question cannot be asked: keep
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporaries in `folder` left by killed lumiform writers on this host.
+
+    A temporary is stale when the process named in it (see the module
+    documentation) no longer runs on this host. Temporaries of live processes,
+    of other hosts (a shared folder) and of this process are kept, as are names
+    not written by :mod:`lumiform.io._atomic`.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder to clean (not searched recursively).
+
+    Returns
+    -------
+    list of pathlib.Path
+        What was removed.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     dead = pathlib.Path(d) / f".r.html.{_HOST}-999999999-0123abcd.tmp"
+    ...     _ = dead.write_text("half a page")
+    ...     [p.name == dead.name for p in remove_stale_temporaries(d)]
+    [True]
+    """
+    root = Path(folder)
+    removed = []
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return removed
+    for name in names:
+        owned = _OWNED.match(name)
+        if owned is None or owned.group(1) != _HOST:
+            continue
+        pid = int(owned.group(2))
+        if pid == os.getpid() or _process_runs(pid):
+            continue
+        path = root / name
+        try:
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        except OSError:
+            continue  # gone already, or not ours to remove: leave it
+        removed.append(path)
+    return sorted(removed)
+
+
+_CLEANED: set[str] = set()
+
+
+def _clean_once(folder: Path) -> None:
+    """Remove stale temporaries of `folder` the first time this process writes there."""
+    key = os.path.abspath(folder)
+    if key not in _CLEANED:
+        _CLEANED.add(key)
+        remove_stale_temporaries(folder)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -176,6 +269,7 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
         tmp.unlink(missing_ok=True)
         raise
     _fsync_dir(target.parent)
+    _clean_once(target.parent)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -203,6 +297,14 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """
     with atomic_file(path) as fh:
         fh.write(bytes(data))
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _fsync_tree(folder: Path) -> None:
@@ -299,6 +401,7 @@ def atomic_folder(path: str | os.PathLike[str], *, overwrite: bool = False) -> I
     _fsync_dir(target.parent)
     if aside is not None:
         shutil.rmtree(aside, ignore_errors=True)
+    _clean_once(target.parent)
 
 
 def _restore(target: Path, aside: Path | None) -> None:
@@ -306,3 +409,103 @@ def _restore(target: Path, aside: Path | None) -> None:
     if aside is not None and aside.exists() and not target.exists():
         with contextlib.suppress(OSError):
             os.rename(aside, target)
+
+
+def new_temporary(path: str | os.PathLike[str], /, *, folder: bool = False) -> Path:
+    """Create an empty temporary file (or folder) next to `path`, for :func:`replace_together`.
+
+    Raises
+    ------
+    InputError
+        The parent folder cannot be created or written.
+    """
+    target = Path(path)
+    if folder:
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise _write_error(target, err) from err
+    else:
+        _prepare_parent(target)
+    tmp = _temp_sibling(target)
+    try:
+        if folder:
+            tmp.mkdir()
+        else:
+            tmp.touch(exist_ok=False)
+    except OSError as err:
+        raise _write_error(target, err) from err
+    return tmp
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def replace_together(pairs: Sequence[tuple[Path, Path]], /) -> None:
+    """Rename complete temporaries onto their targets as one unit; the first is the anchor.
+
+    Parameters
+    ----------
+    pairs : sequence of (temporary, target)
+        Complete temporaries made next to their targets by :func:`new_temporary`
+        (same folder, so renames do not cross file systems); they are
+        ``fsync``-ed here before anything is renamed. The first
+        target is the *anchor*: the one whose presence says the unit is
+        complete (a report page).
+
+    Notes
+    -----
+    The old anchor is moved aside first, then each other target is replaced
+    (old one aside, new one in), then the new anchor is renamed in, then the
+    old versions are deleted. A kill at any point leaves either the old unit
+    complete, or no anchor at all (so nothing that looks complete and is
+    not), or the new unit complete; the asides left by a kill are stale
+    temporaries that the next successful write removes. An error (not a kill)
+    puts the old versions back.
+
+    Raises
+    ------
+    InputError
+        A rename failed (the old unit is restored as far as it can be).
+    """
+    asides: list[tuple[Path, Path]] = []
+    placed: list[Path] = []
+
+    def move_aside(target: Path) -> None:
+        if target.exists() or target.is_symlink():
+            aside = _temp_sibling(target, "old")
+            os.rename(target, aside)
+            asides.append((aside, target))
+
+    anchor_tmp, anchor = pairs[0]
+    try:
+        for tmp, _target in pairs:
+            if tmp.is_dir():
+                _fsync_tree(tmp)
+            else:
+                _fsync_file(tmp)
+        move_aside(anchor)  # first: from here until the end there is no page that misleads
+        for tmp, target in pairs[1:]:
+            move_aside(target)
+            os.rename(tmp, target)
+            placed.append(target)
+        os.rename(anchor_tmp, anchor)
+    except OSError as err:
+        for target in placed:
+            _remove(target)
+        for aside, target in reversed(asides):
+            with contextlib.suppress(OSError):
+                os.rename(aside, target)
+        for tmp, _target in pairs:
+            _remove(tmp)
+        raise _write_error(anchor, err) from err
+    for folder in {target.parent for _tmp, target in pairs}:
+        _fsync_dir(folder)
+    for aside, _target in asides:
+        _remove(aside)
+    for folder in {target.parent for _tmp, target in pairs}:
+        _clean_once(folder)

@@ -7,8 +7,13 @@ pixels. The ImageDescription tag holds JSON::
      "pixel_size_mm": [dx, dy], "meta": {...}}
 
 which keeps the pixel size exactly (a float's shortest repr) and the map's
-provenance. The standard XResolution/YResolution tags are written too (pixels
-per centimetre, ResolutionUnit = centimetre), so image viewers and GIS or
+provenance. Reading validates that JSON with a pydantic model
+(:mod:`lumiform._schema`: unknown keys, wrong types, non-finite or
+non-positive pixel sizes are refused with a message naming the key); a
+``unit`` other than ``"mm"`` (``"um"``, ``"µm"``, ``"nm"``, ``"m"``) is
+converted to millimetres, never read as mm (the map's ``meta`` records
+``converted_from_unit``). The standard XResolution/YResolution tags are
+written too (pixels per centimetre, ResolutionUnit = centimetre), so image viewers and GIS or
 metrology tools show the scale; they are rationals and so only approximate the
 pixel size, which is why the JSON copy is the one read back.
 """
@@ -20,12 +25,14 @@ import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import tifffile
+from pydantic import Field
 
 from lumiform._checks import check_positive, shape_str
+from lumiform._schema import FileModel, PositivePair, Whole, validate_file
 from lumiform.errors import InputError
 from lumiform.io._atomic import atomic_file
 from lumiform.io.images import _read_bytes
@@ -38,6 +45,18 @@ HEIGHTMAP_FORMAT = "lumiform-heightmap"
 
 _VERSION = 1
 _MM_PER_UNIT = {2: 25.4, 3: 10.0}  # TIFF ResolutionUnit: 2 = inch, 3 = centimetre
+#: Millimetres per height unit a lumiform description may state.
+Z_UNITS_MM = {"mm": 1.0, "um": 1e-3, "µm": 1e-3, "nm": 1e-6, "m": 1e3}
+
+
+class _Description(FileModel):
+    """The ImageDescription JSON of a lumiform height-map TIFF."""
+
+    format: str
+    format_version: Whole
+    unit: Literal["mm", "um", "µm", "nm", "m"] = "mm"
+    pixel_size_mm: PositivePair | None = None
+    meta: dict[str, Any] = Field(default_factory=dict)
 
 
 def _json_plain(value: Any, where: str) -> Any:
@@ -213,11 +232,15 @@ def read_heightmap_tiff(
                 f"height map {p} has lumiform format_version {version!r}; this lumiform reads "
                 f"version {_VERSION}. Upgrade lumiform (or write the file again)."
             )
-        stored_meta = info.get("meta", {})
-        meta = dict(stored_meta) if isinstance(stored_meta, dict) else {}
-        stored = info.get("pixel_size_mm")
-        if isinstance(stored, list) and len(stored) == 2:
-            size = (float(stored[0]), float(stored[1]))
+        head = validate_file(
+            _Description,
+            info,
+            source=f"height map {p} (its ImageDescription metadata)",
+        )
+        meta, size = dict(head.meta), head.pixel_size_mm
+        if head.unit != "mm":
+            z = z * Z_UNITS_MM[head.unit]
+            meta["converted_from_unit"] = head.unit
     if size is None and unit in _MM_PER_UNIT and x_res and y_res:
         size = (_MM_PER_UNIT[unit] / x_res, _MM_PER_UNIT[unit] / y_res)
     if pixel_size_mm is not None:
@@ -231,7 +254,9 @@ def read_heightmap_tiff(
     if size is None:
         raise InputError(
             f"height map {p} does not state its pixel size (no lumiform metadata and no "
-            "resolution tags in inch or centimetre). Pass pixel_size_mm=(dx, dy) in mm."
+            "resolution tags in inch or centimetre). Save it with its resolution tags (or as "
+            "x3p, SDF or .gwy, which carry the spacing); from Python, pass "
+            "pixel_size_mm=(dx, dy) in mm."
         )
     if np.isinf(z).any():
         raise InputError(

@@ -18,7 +18,7 @@ no files.
     from lumiform.store import open_store
     with open_store("results.db") as store:
         report = run_batch("scans/", "part.toml", workers=2, store=store)
-    report.exit_code          # 0 all PASS, 1 any FAIL, 2 any error
+    report.exit_code          # 0 all PASS, 1 any FAIL, 2 any input error, 3 any bug
     [(i.part_id, i.status, i.error) for i in report.items]
 
 On a cluster the workers open the same paths as the caller (a shared file
@@ -44,6 +44,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from lumiform._crash import EXIT_FAIL, EXIT_INPUT, EXIT_INTERNAL, EXIT_OK, crash_report
 from lumiform.errors import InputError, LumiformError
 from lumiform.inspect import (
     InspectionResult,
@@ -84,7 +85,8 @@ class BatchItem:
     result : InspectionResult or None
         None for an error (without the in-memory maps).
     error : str or None
-        What went wrong, one line.
+        What went wrong, one line (for a bug, the line that names its crash log,
+        as the command line prints it: :func:`lumiform._crash.crash_report`).
     detail : str or None
         The traceback, for an error that is not a lumiform error (a bug).
     elapsed_s : float
@@ -95,6 +97,9 @@ class BatchItem:
         Its result file in the output folder.
     report_path : str or None
         Its HTML report (``run_batch(..., report_dir=)``).
+    internal : bool
+        The error is lumiform's, not the input's: a bug, a worker that died or
+        a result that could not come back (the batch then exits 3).
     """
 
     source: str
@@ -107,6 +112,7 @@ class BatchItem:
     row_id: int | None = None
     json_path: str | None = None
     report_path: str | None = None
+    internal: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """Everything but the result itself (``verdict`` and reasons instead)."""
@@ -120,6 +126,7 @@ class BatchItem:
             "row_id": self.row_id,
             "json_path": self.json_path,
             "report_path": self.report_path,
+            "internal": self.internal,
         }
 
 
@@ -146,10 +153,12 @@ class BatchReport:
 
     @property
     def exit_code(self) -> int:
-        """0 if every item passed, 2 if any errored, else 1."""
+        """3 if any item hit a bug, else 2 if any errored, else 1 if any FAILed, else 0."""
+        if any(item.status == "ERROR" and item.internal for item in self.items):
+            return EXIT_INTERNAL
         if self.count("ERROR"):
-            return 2
-        return 1 if self.count("FAIL") else 0
+            return EXIT_INPUT
+        return EXIT_FAIL if self.count("FAIL") else EXIT_OK
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: counts, exit code and every item."""
@@ -225,14 +234,15 @@ def _inspect_task(source: str, recipe_path: str, report_dir: str | None = None) 
         return BatchItem(
             source, part_id, "ERROR", error=str(err), elapsed_s=time.perf_counter() - start
         )
-    except Exception as err:  # a bug: keep the traceback, go on with the other items
+    except Exception as err:  # a bug: log the traceback, go on with the other items
         return BatchItem(
             source,
             part_id,
             "ERROR",
-            error=f"{type(err).__name__}: {err}",
+            error=crash_report(err, argv=["inspect-batch item", source, recipe_path]),
             detail=traceback.format_exc(),
             elapsed_s=time.perf_counter() - start,
+            internal=True,
         )
     item = BatchItem(
         source,
@@ -290,6 +300,7 @@ def _round(
                     Path(source).name,
                     "ERROR",
                     error=f"the worker could not return the result ({type(err).__name__}: {err})",
+                    internal=True,
                 )
     finally:  # stopped early (Ctrl-C, the caller gave up): do not start the remaining items
         pool.shutdown(wait=True, cancel_futures=True)
@@ -325,7 +336,7 @@ def _local(
         broken = []
         yield from _round([source], recipe_path, 1, ctx, run, broken)
         if broken:
-            yield BatchItem(source, Path(source).name, "ERROR", error=_DIED)
+            yield BatchItem(source, Path(source).name, "ERROR", error=_DIED, internal=True)
 
 
 def _dask(
@@ -369,6 +380,7 @@ def _dask(
                     Path(source).name,
                     "ERROR",
                     error=f"the cluster could not run the item ({type(err).__name__}: {err})",
+                    internal=True,
                 )
 
 
@@ -446,7 +458,8 @@ def run_batch(
     Returns
     -------
     BatchReport
-        ``.exit_code``: 0 all PASS, 1 any FAIL, 2 any error.
+        ``.exit_code``: 0 all PASS, 1 any FAIL, 2 any input error, 3 any internal
+        error (a bug, or a worker that died).
 
     Raises
     ------
@@ -499,7 +512,8 @@ def run_batch(
         if progress is not None:
             progress(item, len(done), len(sources))
     items = tuple(
-        done.get(s) or BatchItem(s, Path(s).name, "ERROR", error="no result came back")
+        done.get(s)
+        or BatchItem(s, Path(s).name, "ERROR", error="no result came back", internal=True)
         for s in sources
     )
     report = BatchReport(items=items, elapsed_s=time.perf_counter() - start, workers=where)

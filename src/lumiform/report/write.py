@@ -7,17 +7,18 @@ as PNG files for documents (matplotlib): ``height.png``, ``deviation.png`` and
 ``profile_01.png``, … (one per defect, numbered as in the report).
 
 Everything is drawn in memory first, so a drawing error writes nothing. The
-figures folder is built under a temporary name and renamed into place (an old
-one is replaced only once the new one is complete); the page is written to a
-temporary file that is renamed onto ``out.html`` last, so a report page never
-points at missing figures. A failure (full or read-only disk) leaves the old
-page, or none, plus no temporary files.
+page and the figures folder are written under temporary names, then put in
+place as one unit (:func:`lumiform.io._atomic.replace_together`): the old page
+is moved aside first, the figures folder replaced, the new page renamed in
+last. A process killed in between leaves no page at all — never an old page
+beside new figures, which would look complete and be mixed — and the next
+report written there removes what the killed one left. A failure (full or
+read-only disk) restores the old page and figures and leaves no temporary.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
@@ -26,7 +27,7 @@ from typing import Any
 
 from lumiform.errors import InputError
 from lumiform.inspect import InspectionResult, Recipe
-from lumiform.io._atomic import atomic_file, atomic_folder
+from lumiform.io._atomic import atomic_write_bytes, new_temporary, replace_together
 from lumiform.types import HeightMap
 
 __all__ = ["ReportFiles", "figures_folder", "write_report"]
@@ -128,29 +129,36 @@ def write_report(
         generated=generated,
     ).encode("utf-8")
     folder = figures_folder(target) if figures and drawn.images else None
-    written: list[Path] = []
-    folder_existed = folder is not None and folder.exists()
+    if folder is None:
+        atomic_write_bytes(target, page)
+        return ReportFiles(html=target, figures_dir=None, figures=())
+    page_tmp = new_temporary(target)
+    folder_tmp: Path | None = None
     try:
-        with atomic_file(target) as fh:
-            fh.write(page)
-            if folder is not None:
-                with atomic_folder(folder, overwrite=True) as tmp:
-                    for name, png in drawn.images.items():
-                        (tmp / name).write_bytes(png)
-                written = [folder / name for name in drawn.images]
-    except OSError as err:  # raised inside the block by the folder's file writes
-        _drop_new_folder(folder, folder_existed, written)
+        page_tmp.write_bytes(page)
+        folder_tmp = new_temporary(folder, folder=True)
+        for name, png in drawn.images.items():
+            (folder_tmp / name).write_bytes(png)
+    except OSError as err:
+        _discard(page_tmp, folder_tmp)
         raise InputError(
-            f"cannot write the report figures in {folder}: {err.strerror or err}. Check that "
-            "the folder is writable and that the disk has free space, or choose another path."
+            f"cannot write the report {target} and its figures: {err.strerror or err}. Check "
+            "that the folder is writable and that the disk has free space, or choose another "
+            "path."
         ) from err
     except BaseException:
-        _drop_new_folder(folder, folder_existed, written)
+        _discard(page_tmp, folder_tmp)
         raise
-    return ReportFiles(html=target, figures_dir=folder, figures=tuple(written))
+    replace_together([(page_tmp, target), (folder_tmp, folder)])
+    return ReportFiles(
+        html=target, figures_dir=folder, figures=tuple(folder / name for name in drawn.images)
+    )
 
 
-def _drop_new_folder(folder: Path | None, existed: bool, written: list[Path]) -> None:
-    """Remove a figures folder this call created when the page itself failed."""
-    if folder is not None and written and not existed:
-        shutil.rmtree(folder, ignore_errors=True)
+def _discard(page_tmp: Path, folder_tmp: Path | None) -> None:
+    """Remove this call's temporaries after a failed write."""
+    import shutil
+
+    page_tmp.unlink(missing_ok=True)
+    if folder_tmp is not None:
+        shutil.rmtree(folder_tmp, ignore_errors=True)

@@ -94,7 +94,15 @@ class SQLiteStore(_SQLStore):
             ) from None
         self._conn: sqlite3.Connection | None = conn
         try:
-            self._prepare()
+            try:
+                self._prepare()
+            except sqlite3.Error as err:
+                if not (readonly and _is_hot_journal(err)):
+                    raise
+                conn.close()
+                self._conn = None
+                self._conn = conn = _recover_hot_journal(p)
+                self._prepare()
         except InputError:
             conn.close()
             self._conn = None
@@ -147,7 +155,10 @@ class SQLiteStore(_SQLStore):
         if "not a database" in low or "malformed" in low or "corrupt" in low:
             hint = "the file is damaged or not an SQLite database; restore it from a backup"
         elif "readonly" in low or "read-only" in low:
-            hint = "the store or its folder is read-only; open it with readonly=True to query"
+            hint = (
+                "the store or its folder is read-only: queries (lumiform results …) still work, "
+                "writes need write access to both"
+            )
         elif "full" in low:
             hint = "the disk is full; free space (nothing of this write was stored)"
         elif "unable to open" in low:
@@ -205,6 +216,39 @@ class SQLiteStore(_SQLStore):
             raise InputError(
                 f"{self.path}: the results store is damaged: {'; '.join(r[0] for r in rows)}."
             )
+
+
+def _is_hot_journal(err: sqlite3.Error) -> bool:
+    """The error a read-only connection gets from a hot journal (a write that was killed)."""
+    return getattr(err, "sqlite_errorname", "") == "SQLITE_READONLY_ROLLBACK"
+
+
+def _recover_hot_journal(path: Path) -> sqlite3.Connection:
+    """Roll back the write a killed process left (its hot journal); reopen read-only.
+
+    SQLite rolls a hot journal back on the first read of a connection that may
+    write; this restores the store to its last committed state (nothing
+    committed is changed, the interrupted write is undone), after which the
+    read-only connection reads normally. Without write access the message says
+    what happened and what to do.
+    """
+    journal = path.with_name(path.name + "-journal")
+    try:
+        rw = sqlite3.connect(f"{path.resolve().as_uri()}?mode=rw", uri=True, isolation_level=None)
+        try:
+            rw.execute("PRAGMA busy_timeout = 10000")
+            rw.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        finally:
+            rw.close()
+    except sqlite3.Error as err:
+        raise InputError(
+            f"{path}: a write to the results store was interrupted (a process was killed in "
+            f"the middle of it; {journal.name} holds the undo record), and rolling it back "
+            f"needs write access to the store and its folder ({err}). Run this command once "
+            "as a user who can write there (the interrupted write is undone, every committed "
+            "inspection is kept); do not delete the journal file."
+        ) from None
+    return sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, isolation_level=None)
 
 
 #: The SQLite store under its first name (kept for existing code).
