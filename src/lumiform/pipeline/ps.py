@@ -24,6 +24,7 @@ from lumiform._checks import check_choice
 from lumiform.errors import CalibrationError, InputError
 from lumiform.measure import PartDimensions, Plane
 from lumiform.photometric import nearlight
+from lumiform.pipeline.plausibility import check_exposure, check_lambertian_fit
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
@@ -142,7 +143,9 @@ def reconstruct_ps(
     CalibrationError
         No light calibration, or no pixel size.
     InputError
-        Bad images (see :func:`lumiform.photometric.solve`).
+        Bad images (see :func:`lumiform.photometric.solve`): dark, saturated or
+        repeated frames, or images that do not fit the lights
+        (:mod:`lumiform.pipeline.plausibility`).
     """
     if scan.modality not in ("", "photometric_stereo"):
         raise InputError(
@@ -157,12 +160,14 @@ def reconstruct_ps(
         )
     check_choice(method, photometric.METHODS, "method")
     check_choice(integration, integrate.METHODS, "integration")
+    _check_images(scan)
     if near_light:
         return _reconstruct_near(scan, size, integration, level, known_height_mm, progress)
     progress("calibrating lights from the chrome sphere")
     dirs, source = light_directions(scan)
     progress(f"solving photometric stereo ({method})")
     result = photometric.solve(scan.images, dirs, method=method)
+    check_lambertian_fit(result, scan.images)
     progress(f"integrating normals ({integration})")
     z = integrate.integrate_normals(
         result.normals, mask=result.valid, method=integration, spacing=size
@@ -176,6 +181,14 @@ def reconstruct_ps(
     }
     heightmap, plane = _finish(HeightMap(z, size, meta), level, known_height_mm, progress)
     return PsReconstruction(heightmap, result, dirs, source, plane)
+
+
+def _check_images(scan: Scan) -> None:
+    """Dark, saturated or repeated part and chrome-sphere images (pipeline.plausibility)."""
+    check_exposure(scan, "part", what="part image")
+    for role in sorted(scan.frames):
+        if role == "chrome_sphere" or role.startswith("chrome_sphere_"):
+            check_exposure(scan, role, what="chrome-sphere image", bright_percentile=100.0)
 
 
 def _finish(

@@ -27,6 +27,7 @@ from lumiform.colorring.model import ColorRingRig
 from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline.plausibility import check_exposure
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
     BAYER_CROSSTALK,
@@ -213,6 +214,9 @@ def reconstruct_ring_scan(
             "the scan has no camera pixel size (scan.toml [camera] pixel_size_mm): calibrate "
             "the camera on the base plane first."
         )
+    for role in ("part", "flat_target", "sphere"):
+        if role in scan.frames:
+            check_exposure(scan, role, what=f"{role.replace('_', ' ')} image")
     image = _frame(scan, "part", "the part")
     targets = dict(scan.meta.get("targets", {}))
     try:

@@ -26,6 +26,7 @@ import numpy as np
 from lumiform import io as lio
 from lumiform import structured
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline.plausibility import check_distinct
 from lumiform.structured import DecodeResult, PatternSet, ReferencePlaneModel
 from lumiform.types import HeightMap, Scan
 
@@ -255,12 +256,14 @@ def reconstruct_sl(scan: Scan, /) -> SlReconstruction:
             f"structured-light captures must be gray (K, H, W); got {images.shape} "
             "(convert colour frames to gray first)."
         )
+    check_distinct(scan, "part", what="structured-light frame")
     bit_depth = scan.meta.get("camera", {}).get("bit_depth")
     full_scale = None if bit_depth is None else float(2 ** int(bit_depth) - 1)
     t0 = time.perf_counter()
     # the seed scheme computes Eq. 4 in the decoder's last pass
     fused = model if ps.scheme == "seed" else None
     res = structured.decode(images, ps, full_scale=full_scale, model=fused)
+    _check_decoded(res)
     t1 = time.perf_counter()
     h = res.height_mm
     if h is None:
@@ -284,6 +287,30 @@ def reconstruct_sl(scan: Scan, /) -> SlReconstruction:
         decoded=res,
         model=model,
         timing_ms={"decode": 1e3 * (t1 - t0), "height": 1e3 * (t2 - t1)},
+    )
+
+
+#: Least fraction of the pixels that must decode for a structured-light result to mean anything.
+MIN_VALID_FRACTION = 0.01
+
+
+def _check_decoded(res: structured.DecodeResult) -> None:
+    """Refuse a decoding in which (almost) no pixel decoded: dark, saturated, no patterns."""
+    valid = float(np.mean(res.valid))
+    if valid >= MIN_VALID_FRACTION:
+        return
+    dark, saturated = float(np.mean(res.dark)), float(np.mean(res.saturated))
+    cause = (
+        "the frames are dark: check the projector and the exposure"
+        if dark >= max(saturated, 0.5)
+        else "the frames are saturated: shorten the exposure or dim the projector"
+        if saturated >= 0.5
+        else "the patterns do not show on the part (the projector did not switch, or the "
+        "frames are in another order than the pattern set)"
+    )
+    raise InputError(
+        f"only {100 * valid:.2f} % of the pixels decoded ({100 * dark:.0f} % dark, "
+        f"{100 * saturated:.0f} % saturated): {cause}. Capture the scan again."
     )
 
 
