@@ -15,6 +15,8 @@ def _results_store_in_tmp(tmp_path_factory: pytest.TempPathFactory, monkeypatch)
     temporary file, so no test writes ``lumiform-results.db`` into the working folder."""
     folder = tmp_path_factory.mktemp("store")
     monkeypatch.setenv("LUMIFORM_STORE", str(folder / "lumiform-results.db"))
+    # crash logs of internal errors (exit 3) go to a temporary folder, not ~/.local/state
+    monkeypatch.setenv("LUMIFORM_LOG_DIR", str(tmp_path_factory.mktemp("crash-logs")))
 
 
 def shared_data_root() -> Path:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -162,7 +163,10 @@ def test_per_item_failures_do_not_stop_the_batch(parts, tmp_path, monkeypatch):
     assert report.workers == "in process"
     assert [i.status for i in report.items] == ["PASS", "FAIL", "ERROR", "FAIL"]
     bug = report.items[2]
-    assert bug.error == "ZeroDivisionError: a bug in a tool" and "Traceback" in bug.detail
+    assert bug.error.startswith("internal error: ZeroDivisionError: a bug in a tool (a bug in ")
+    assert "Traceback" in bug.detail and bug.internal and report.exit_code == 3
+    log = Path(re.search(r"the traceback is in (\S+);", bug.error).group(1))
+    assert "ZeroDivisionError: a bug in a tool" in log.read_text()  # the same line as the CLI
     monkeypatch.undo()
     # the store refuses the writes (read-only): each inspected part becomes an ERROR saying so
     db = tmp_path / "ro.db"

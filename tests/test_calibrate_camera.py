@@ -608,21 +608,32 @@ def _write_valid(tmp_path) -> tuple[Path, str]:
         (lambda t: t.replace("[board]", "[board"), r"is not valid TOML"),
         (lambda t: t.replace("lumiform-camera-calibration", "x"), r"format = 'x'"),
         (lambda t: t.replace("format_version = 1", "format_version = 9"), r"format_version = 9"),
-        (lambda t: t.replace("fx = 800.0\n", ""), r"has no `intrinsics.fx`"),
+        (lambda t: t.replace("fx = 800.0\n", ""), r"`intrinsics.fx` is required but missing"),
         (
             lambda t: t.replace("fx = 800.0", 'fx = "800"'),
-            r"`intrinsics.fx` = '800'; expected a number",
+            r"line 12: `intrinsics.fx` must be a number \(no quotes, no unit\); got '800'",
         ),
         (
             lambda t: t.replace("width_px = 640", "width_px = 640.5"),
-            r"`intrinsics.width_px` = 640.5",
+            r"`intrinsics.width_px` must be a whole number .*; got 640.5",
         ),
         (
             lambda t: t.replace("fx = 800.0", "fx = -800.0"),
-            r"invalid value: `fx` must be finite and > 0",
+            r"`intrinsics.fx` must be greater than 0; got -800.0",
         ),
-        (lambda t: t.replace("k1 = -0.1", "k1 = nan"), r"`k1` must be finite"),
-        (lambda t: t.replace("columns = 9", "columns = true"), r"`board.columns` = True"),
+        (
+            lambda t: t.replace("k1 = -0.1", "k1 = nan"),
+            r"`intrinsics.distortion.k1` must be a finite number",
+        ),
+        (
+            lambda t: t.replace("columns = 9", "columns = true"),
+            r"`board.columns` must be a whole number .*; got True",
+        ),
+        (lambda t: t.replace("columns = 9", "columns = 9\ncolour = 1"), r"`board.colour` is not"),
+        (
+            lambda t: t.replace('kind = "chessboard"', 'kind = "charuco"'),
+            r"a charuco board needs `board.marker_mm`",
+        ),
     ],
 )
 def test_toml_malformed_files_raise(tmp_path, edit, message):

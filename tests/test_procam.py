@@ -572,7 +572,7 @@ def test_calibration_toml_round_trip(tmp_path):
     with pytest.raises(InputError, match="not a lumiform projector-camera calibration"):
         read_procam_calibration(path)
     path.write_text(text.replace("fx = ", "fx_ = ", 1))
-    with pytest.raises(InputError, match=r"has no `camera\.fx`"):
+    with pytest.raises(InputError, match=r"`camera\.fx` is required but missing"):
         read_procam_calibration(path)
     with pytest.raises(InputError, match="ProcamCalibration"):
         write_procam_calibration(path, CAM)  # type: ignore[arg-type]

@@ -8,6 +8,7 @@ writing their own ``if`` ladders, so every message in lumiform reads the same.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -22,7 +23,9 @@ __all__ = [
     "check_finite",
     "check_image_stack",
     "check_mask",
+    "check_memory",
     "check_positive",
+    "check_seed",
     "check_unit_vectors",
     "coerce_float_field",
     "coerce_float_tuple",
@@ -213,3 +216,84 @@ def coerce_float_tuple(obj: Any, name: str, length: int) -> None:
     if arr.size != length or not np.all(np.isfinite(arr)):
         raise InputError(f"`{name}` must be {length} finite numbers; got {value!r}.")
     object.__setattr__(obj, name, tuple(float(v) for v in arr))
+
+
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """Validate a random seed: a whole number >= 0 (what ``numpy.random.default_rng`` takes).
+
+    Examples
+    --------
+    >>> check_seed(7)
+    7
+    >>> check_seed(-1)
+    Traceback (most recent call last):
+    ...
+    lumiform.errors.InputError: `seed` must be a whole number >= 0; got -1.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or int(seed) < 0:
+        raise InputError(f"`{name}` must be a whole number >= 0; got {seed!r}.")
+    return int(seed)
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this process can still get without swapping, or None where it cannot be told.
+
+    Linux's ``MemAvailable`` (``/proc/meminfo``), lowered to the address-space
+    limit (``ulimit -v``) when one is set; elsewhere the free physical pages.
+    """
+    avail: int | None = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (AttributeError, OSError, ValueError):
+            avail = None
+    try:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if limit != resource.RLIM_INFINITY and limit > 0:
+            avail = limit if avail is None else min(avail, limit)
+    except (ImportError, OSError, ValueError):
+        pass
+    return avail
+
+
+def check_memory(nbytes: float, what: str, fix: str) -> None:
+    """Refuse work whose arrays would not fit in the memory available now.
+
+    Parameters
+    ----------
+    nbytes : float
+        Estimated peak bytes of the work (its largest arrays together).
+    what : str
+        The work, for the message (``"a 20000 x 20000 px simulation"``).
+    fix : str
+        What to do instead (``"give a smaller --width/--height"``).
+
+    Raises
+    ------
+    InputError
+        `nbytes` exceeds :func:`available_memory_bytes` (never raised where the
+        available memory cannot be told).
+
+    Examples
+    --------
+    >>> check_memory(1024, "a tiny array", "nothing")  # fits
+    >>> check_memory(1e30, "a 1e15 px image", "use a smaller one")
+    Traceback (most recent call last):
+    ...
+    lumiform.errors.InputError: a 1e15 px image needs about 1e+21 GB of memory ...
+    """
+    avail = available_memory_bytes()
+    if avail is None or nbytes <= avail:
+        return
+    raise InputError(
+        f"{what} needs about {nbytes / 1e9:.3g} GB of memory and {avail / 1e9:.3g} GB are "
+        f"available; {fix}."
+    )

@@ -28,11 +28,13 @@ from lumiform.errors import InputError
 __all__ = [
     "FileModel",
     "NonNegative",
+    "NonNegativeWhole",
     "Number",
     "Positive",
     "PositivePair",
     "PositiveWhole",
     "Text",
+    "Triple",
     "Whole",
     "toml_line",
     "validate_file",
@@ -50,6 +52,10 @@ Whole = Annotated[int, Strict()]
 """A whole number (not 2.0, not true)."""
 PositiveWhole = Annotated[int, Strict(), Field(ge=1)]
 """A whole number >= 1 (a count, a size in pixels)."""
+NonNegativeWhole = Annotated[int, Strict(), Field(ge=0)]
+"""A whole number >= 0 (an index, a seed)."""
+Triple = tuple[Number, Number, Number]
+"""Three finite numbers ``[x, y, z]`` (a vector)."""
 PositivePair = tuple[Positive, Positive]
 """Two numbers > 0, ``[dx, dy]`` (a pixel size)."""
 Text = Annotated[str, Strict(), Field(min_length=1)]
@@ -146,6 +152,7 @@ def validate_file(
     text: str | None = None,
     prefix: tuple[str | int, ...] = (),
     fixes: Mapping[str, str] | None = None,
+    fix: str | None = None,
 ) -> M:
     """Validate parsed file contents against `model`; raise one clear InputError.
 
@@ -165,6 +172,9 @@ def validate_file(
     fixes : mapping, keyword-only, optional
         A fix per dotted key (``{"camera.pixel_size_mm": "measure it with
         lumiform calibrate camera"}``), added to the message.
+    fix : str, keyword-only, optional
+        The fix for every other key (``"write the file again with lumiform
+        calibrate camera"``).
 
     Returns
     -------
@@ -198,13 +208,16 @@ def validate_file(
         key = _dotted(loc)
         line = toml_line(text, loc) if text is not None and loc else None
         where = f"{source}, line {line}" if line else source
-        message = f"{where}: `{key}` {_sentence(first)}"
-        if first.get("type") not in ("missing",):
-            message += f"; got {first.get('input')!r}"
+        named = key and first.get("type") != "value_error"  # a validator's text names its keys
+        message = f"{where}: `{key}` {_sentence(first)}" if named else f"{where}: {_sentence(first)}"
+        found = first.get("input")
+        if first.get("type") != "missing" and not isinstance(found, Mapping):
+            shown = repr(found)
+            message += f"; got {shown if len(shown) <= 80 else shown[:77] + '...'}"
         message += "."
-        fix = (fixes or {}).get(key)
-        if fix:
-            message += f" {fix[0].upper()}{fix[1:]}."
+        advice = (fixes or {}).get(key) or fix
+        if advice:
+            message += f" {advice[0].upper()}{advice[1:]}."
         if len(errors) > 1:
             others = ", ".join(f"`{_dotted((*prefix, *e.get('loc', ())))}`" for e in errors[1:4])
             more = "" if len(errors) <= 4 else f" and {len(errors) - 4} more"

@@ -61,6 +61,10 @@ def demo(
         )
     if parts is not None:
         raise InputError("`--parts` applies to `lumiform demo inspection` only.")
+    if out is not None:
+        from lumiform.io import check_output_folder
+
+        check_output_folder(out, overwrite=overwrite, option="--out")
     with err_console.status("running the demo…") as status:
         result = pipeline.run_demo(part=part, seed=seed, progress=_progress(status))
         if out is not None:

@@ -45,33 +45,55 @@ def inspect_part(
         bool, typer.Option("--no-store", help="Do not record the result in a results store.")
     ] = False,
 ) -> None:
-    """Judge a part against a recipe: exit 0 for PASS, 1 for FAIL, 2 for an error.
+    """Judge a part against a recipe: exit 0 for PASS, 1 for FAIL, 2 for an error, 3 for a bug.
 
     Every inspection is recorded in the results store unless ``--no-store``.
+    The outputs and the store are checked before the inspection starts; if the
+    store then refuses the record, the message says which files were written.
     """
+    import contextlib
+
     from lumiform import store as lstore
+    from lumiform.io import check_output_file
     from lumiform.pipeline import inspect_source
     from lumiform.report.write import write_report
 
     if store is not None and no_store:
         raise InputError("--store and --no-store contradict each other; give one.")
-    rec = lstore.read_recipe(recipe)
-    with err_console.status("inspecting…") as status:
-        result, hm, scan = inspect_source(source, rec, progress=_progress(status))
-    if report is not None:
-        write_report(
-            report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
-        )
     if out is not None:
-        lstore.write_result(out, result)
-    if not no_store:
-        with lstore.open_store(store or lstore.default_store()) as db:
-            db.add(
-                result,
-                part_id=source.name,
-                scan_path=str(source.resolve()),
-                report_path=report and str(report.resolve()),
+        check_output_file(out, option="--out")
+    if report is not None:
+        if report.suffix.lower() not in (".html", ".htm"):
+            raise InputError(f"a report is an HTML file; --report {report} must end in .html.")
+        check_output_file(report, option="--report")
+    rec = lstore.read_recipe(recipe)
+    with contextlib.ExitStack() as stack:
+        db = None if no_store else stack.enter_context(_open_results(store, readonly=False))
+        with err_console.status("inspecting…") as status:
+            result, hm, scan = inspect_source(source, rec, progress=_progress(status))
+        written = []
+        if report is not None:
+            write_report(
+                report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
             )
+            written.append(f"the report {report}")
+        if out is not None:
+            lstore.write_result(out, result)
+            written.append(f"the result {out}")
+        if db is not None:
+            try:
+                db.add(
+                    result,
+                    part_id=source.name,
+                    scan_path=str(source.resolve()),
+                    report_path=report and str(report.resolve()),
+                )
+            except InputError as err:
+                files = " and ".join(written) if written else "nothing else"
+                raise InputError(
+                    f"inspected ({result.verdict}) and wrote {files}, but the result is NOT "
+                    f"recorded in the store: {err}"
+                ) from None
     if as_json:
         out_console.print(lstore.result_json(result), highlight=False, soft_wrap=True)
     else:

@@ -40,6 +40,8 @@ def measure(
     from lumiform import io
     from lumiform import measure as lm
 
+    if profile_csv is not None:
+        io.check_output_file(profile_csv, option="--profile-csv")
     hm = io.read_heightmap(heightmap)
     points = None
     if profile is not None:
@@ -94,6 +96,7 @@ def convert(
     """Convert a height map between file formats (chosen by the file endings)."""
     from lumiform import io
 
+    io.check_output_file(target, option="TARGET")
     hm = io.convert(source, target)
     dx, dy = hm.pixel_size_mm
     out_console.print(

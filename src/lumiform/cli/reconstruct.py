@@ -36,6 +36,7 @@ def reconstruct_ps(
     """Reconstruct, level and measure a photometric-stereo scan."""
     from lumiform import io, measure, pipeline
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     scan = io.read_scan(scan_dir)
     with err_console.status("reconstructing…") as status:
         rec = pipeline.reconstruct_ps(
@@ -64,6 +65,7 @@ def reconstruct_sl(
     from lumiform import io
     from lumiform.pipeline import sl as pipeline_sl
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     scan = io.read_scan(scan_dir)
     with err_console.status("decoding…"):
         rec = pipeline_sl.reconstruct_sl(scan)
@@ -90,6 +92,7 @@ def reconstruct_ring_cmd(
     from lumiform import io
     from lumiform.pipeline.ring import reconstruct_ring_scan, write_ring_reconstruction
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     scan = io.read_scan(scan_dir)
     with err_console.status("calibrating and reconstructing…"):
         hm, info = reconstruct_ring_scan(scan, solver=solver, integration=integration, sense=sense)

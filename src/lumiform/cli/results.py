@@ -100,8 +100,10 @@ def results_export(
     until: UntilOption = None,
 ) -> None:
     """Export stored inspections as CSV: one row each, one column per measurement."""
+    from lumiform.io import check_output_file
     from lumiform.store import write_results_csv
 
+    check_output_file(csv_path, option="--csv")
     with _open_results(store) as db:
         rows = db.query(**_filters(verdict, part, recipe_hash, since, until))
     n = write_results_csv(csv_path, rows)

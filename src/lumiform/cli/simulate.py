@@ -36,6 +36,7 @@ def simulate_ps(
     """
     from lumiform import io, sim
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     rig = sim.PhotometricRig(
         ring=sim.RingLight(working_distance_mm=working_distance_mm, mode=mode)
     )
@@ -66,6 +67,7 @@ def simulate_sl(
     from lumiform import io
     from lumiform.pipeline import sl as pipeline_sl
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     with err_console.status("simulating and calibrating…"):
         scan = pipeline_sl.simulate_sl_scan(
             scene,
@@ -107,6 +109,7 @@ def simulate_ring(
         w, h = (int(v) for v in size.lower().split("x"))
     except ValueError:
         raise InputError(f"`--size` must be WxH in pixels, e.g. 1024x768; got {size!r}.") from None
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     with err_console.status("simulating…"):
         scan = simulate_ring_scan(part, mode=mode, shape=(h, w), crosstalk=crosstalk, seed=seed)
         path = io.write_scan(scan, out, overwrite=overwrite)

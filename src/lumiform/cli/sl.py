@@ -26,9 +26,10 @@ def sl_patterns(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing folder.")] = False,
 ) -> None:
     """Write a projector pattern set as PNG files plus its metadata (patterns.toml)."""
-    from lumiform import structured
+    from lumiform import io, structured
     from lumiform.pipeline import sl as pipeline_sl
 
+    io.check_output_folder(out, overwrite=overwrite, option="--out")
     ps = structured.make_patterns(width, height, scheme=scheme, axis=axis, bits=bits, steps=steps)
     path = pipeline_sl.write_pattern_folder(out, ps, overwrite=overwrite)
     out_console.print(f"wrote {ps.n_patterns} {scheme} patterns ({width}x{height}) to {path}")

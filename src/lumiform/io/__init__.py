@@ -17,7 +17,13 @@ Temporary names start with ``.`` and contain ``.tmp``.
 
 from __future__ import annotations
 
-from lumiform.io._atomic import atomic_file, atomic_folder, atomic_write_bytes
+from lumiform.io._atomic import (
+    atomic_file,
+    atomic_folder,
+    atomic_write_bytes,
+    check_output_file,
+    check_output_folder,
+)
 from lumiform.io.calibration import read_camera_calibration, write_camera_calibration
 from lumiform.io.diligent import DiligentObject, read_diligent
 from lumiform.io.formats import (
@@ -55,6 +61,8 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
+    "check_output_file",
+    "check_output_folder",
     "convert",
     "read_camera_calibration",
     "read_diligent",

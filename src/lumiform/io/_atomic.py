@@ -40,6 +40,8 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
+    "check_output_file",
+    "check_output_folder",
     "is_temporary_name",
     "new_temporary",
     "remove_stale_temporaries",
@@ -324,6 +326,84 @@ def _exists_error(target: Path) -> InputError:
         f"{target} already exists. Pass overwrite=True (on the command line: --overwrite) "
         "to replace it, or choose another path."
     )
+
+
+def _writable_parent(target: Path, option: str) -> None:
+    """The nearest existing ancestor of `target` must be a folder this process can write."""
+    parent = target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(
+            f"cannot write {target}{option}: {parent} is a file, not a folder. Choose another "
+            "path."
+        )
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(
+            f"cannot write {target}{option}: the folder {parent} is not writable. Choose another "
+            "path or fix its permissions."
+        )
+
+
+def check_output_folder(
+    path: str | os.PathLike[str], /, *, overwrite: bool = False, option: str = ""
+) -> Path:
+    """Check, before any long work, that :func:`atomic_folder` will be able to write `path`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output folder.
+    overwrite : bool, keyword-only
+        Whether an existing folder may be replaced.
+    option : str, keyword-only
+        The command-line option that named it (``"--out"``), for the message.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    InputError
+        `path` exists (and `overwrite` is False) or is a file, or its folder
+        cannot be written.
+    """
+    target = Path(path)
+    named = f" (given by {option})" if option else ""
+    if is_temporary_name(target.name):
+        raise InputError(
+            f"cannot write {target}{named}: names that start with '.' and contain '.tmp' are "
+            "reserved for temporary folders. Choose another name."
+        )
+    if target.exists() and not target.is_dir():
+        raise InputError(
+            f"{target}{named} exists and is a file, not a folder; remove it or choose another "
+            "path."
+        )
+    if target.exists() and not overwrite:
+        raise _exists_error(target)
+    _writable_parent(target, named)
+    return target
+
+
+def check_output_file(path: str | os.PathLike[str], /, *, option: str = "") -> Path:
+    """Check, before any long work, that :func:`atomic_file` will be able to write `path`.
+
+    Raises
+    ------
+    InputError
+        `path` is a folder, or its folder cannot be written.
+    """
+    target = Path(path)
+    named = f" (given by {option})" if option else ""
+    if target.is_dir():
+        raise InputError(
+            f"cannot write {target}{named}: a folder of that name exists. Choose a file name, "
+            "or remove the folder."
+        )
+    _writable_parent(target, named)
+    return target
 
 
 @contextlib.contextmanager

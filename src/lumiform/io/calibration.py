@@ -44,8 +44,11 @@ are written with Python's shortest round-trip ``repr``)::
     name = "blurred.jpg"
     reason = "no 9x6 chessboard found …"
 
-Writing is atomic (:func:`lumiform.io.atomic_write_bytes`); reading raises
-:class:`lumiform.errors.InputError` naming the file and the key at fault.
+Writing is atomic (:func:`lumiform.io.atomic_write_bytes`). Reading validates
+the document with pydantic models (:mod:`lumiform._schema`: unknown keys, wrong
+types, NaN, non-positive focal lengths, sizes or square sides are refused) and
+raises :class:`lumiform.errors.InputError` naming the file, the line and the
+key at fault.
 """
 
 from __future__ import annotations
@@ -54,10 +57,23 @@ import math
 import os
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import tomli_w
+from pydantic import Field, model_validator
 
+from lumiform._schema import (
+    FileModel,
+    NonNegative,
+    NonNegativeWhole,
+    Number,
+    Positive,
+    PositiveWhole,
+    Text,
+    Triple,
+    Whole,
+    validate_file,
+)
 from lumiform.calibrate.boards import CharucoBoard, Chessboard
 from lumiform.calibrate.camera import CalibrationView, CameraCalibration, RejectedView
 from lumiform.camera_model import CameraIntrinsics, LensDistortion
@@ -176,93 +192,138 @@ def _check_finite_doc(value: Any, where: str) -> None:
             _check_finite_doc(item, f"{where}[{k}]")
 
 
-class _Reader:
-    """Typed access to a parsed TOML document with messages naming file and key.
+class _Lens(FileModel):
+    """``[intrinsics.distortion]``: OpenCV's five-coefficient model (dimensionless)."""
 
-    `kind` names the file in messages and `writer` what writes it, so the
-    projector–camera calibration (:mod:`lumiform.io.procam`) reads with the
-    same checks.
-    """
+    k1: Number
+    k2: Number
+    p1: Number
+    p2: Number
+    k3: Number
 
-    kind = "camera calibration"
-    writer = "lumiform.io.write_camera_calibration (or `lumiform calibrate camera`)"
+    def record(self) -> LensDistortion:
+        return LensDistortion(k1=self.k1, k2=self.k2, p1=self.p1, p2=self.p2, k3=self.k3)
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
 
-    def error(self, what: str) -> InputError:
-        return InputError(
-            f"{self.kind} file {self.path} {what}. Write it with {self.writer}, or fix it."
+class _Intrinsics(FileModel):
+    """``[intrinsics]`` (and ``[camera]``, ``[projector]`` of a procam file), in pixels."""
+
+    fx: Positive
+    fy: Positive
+    cx: Number
+    cy: Number
+    width_px: PositiveWhole
+    height_px: PositiveWhole
+    distortion: _Lens
+
+    def record(self) -> CameraIntrinsics:
+        return CameraIntrinsics(
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.width_px,
+            self.height_px,
+            self.distortion.record(),
         )
 
-    def get(
-        self, table: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str
-    ) -> Any:
-        name = f"{where}.{key}" if where else key
-        if key not in table:
-            raise self.error(f"has no `{name}`")
-        value = table[key]
-        kinds = kind if isinstance(kind, tuple) else (kind,)
-        # TOML integers are acceptable where a float is expected; booleans never are.
-        if isinstance(value, bool) and bool not in kinds:
-            raise self.error(f"has `{name}` = {value!r}; expected {_kind_name(kinds)}")
-        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
-            return float(value)
-        if not isinstance(value, kinds):
-            raise self.error(f"has `{name}` = {value!r}; expected {_kind_name(kinds)}")
-        return value
 
-    def floats(
-        self, table: dict[str, Any], key: str, length: int, where: str
-    ) -> tuple[float, ...]:
-        value = self.get(table, key, list, where)
-        if len(value) != length or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in value
-        ):
-            raise self.error(f"has `{where}.{key}` = {value!r}; expected {length} numbers")
-        return tuple(float(v) for v in value)
+class _Board(FileModel):
+    """``[board]``: inner corners and square size (mm); ChArUco adds its markers."""
 
-    def tables(self, doc: dict[str, Any], key: str) -> list[dict[str, Any]]:
-        value = doc.get(key, [])
-        if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
-            raise self.error(f"has `{key}` that is not an array of tables ([[{key}]])")
-        return value
+    kind: Literal["chessboard", "charuco"] = "chessboard"
+    columns: PositiveWhole
+    rows: PositiveWhole
+    square_mm: Positive
+    marker_mm: Positive | None = None
+    dictionary: Text | None = None
 
-    def rejected_views(self, doc: dict[str, Any]) -> tuple[RejectedView, ...]:
-        """The ``[[rejected]]`` tables: views left out of the calibration and why."""
-        g = self.get
-        return tuple(
-            RejectedView(
-                g(r, "index", int, f"rejected[{k}]"),
-                g(r, "name", str, f"rejected[{k}]"),
-                g(r, "reason", str, f"rejected[{k}]"),
-                g(r, "rms_px", float, f"rejected[{k}]") if "rms_px" in r else None,
+    @model_validator(mode="after")
+    def _markers_with_charuco(self) -> _Board:
+        charuco = self.kind == "charuco"
+        for key in ("marker_mm", "dictionary"):
+            if charuco and getattr(self, key) is None:
+                raise ValueError(f"a charuco board needs `board.{key}`")
+            if not charuco and getattr(self, key) is not None:
+                raise ValueError(f"`board.{key}` applies to kind = 'charuco' only")
+        return self
+
+    def record(self) -> Chessboard | CharucoBoard:
+        if self.kind == "charuco":
+            assert self.marker_mm is not None and self.dictionary is not None  # validated
+            return CharucoBoard(
+                self.columns, self.rows, self.square_mm, self.marker_mm, self.dictionary
             )
-            for k, r in enumerate(self.tables(doc, "rejected"))
+        return Chessboard(self.columns, self.rows, self.square_mm)
+
+
+class _Rejected(FileModel):
+    """``[[rejected]]``: a view left out, and why."""
+
+    index: NonNegativeWhole
+    name: str
+    reason: str
+    rms_px: NonNegative | None = None
+
+    def record(self) -> RejectedView:
+        return RejectedView(self.index, self.name, self.reason, self.rms_px)
+
+
+class _View(FileModel):
+    """``[[views]]``: one view used, its residual and pose."""
+
+    index: NonNegativeWhole
+    name: str
+    rms_px: NonNegative
+    rotation_vector_rad: Triple
+    translation_mm: Triple
+
+
+class _CameraFile(FileModel):
+    """A camera calibration file (the module documentation shows one)."""
+
+    format: str
+    format_version: Whole
+    rms_px: NonNegative
+    detector: Text
+    flags: list[Text]
+    outlier_factor: Positive | None = None
+    outlier_floor_px: NonNegative
+    intrinsics: _Intrinsics
+    board: _Board
+    views: list[_View] = Field(default_factory=list)
+    rejected: list[_Rejected] = Field(default_factory=list)
+
+
+def _load_calibration(
+    path: Path, *, kind: str, writer: str, file_format: str, version: int
+) -> tuple[dict[str, Any], str]:
+    """Read a calibration TOML; check its format and version; return it and its text."""
+    data = _read_bytes(path, f"{kind} file")
+
+    def error(what: str) -> InputError:
+        return InputError(f"{kind} file {path} {what}. Write it with {writer}, or fix it.")
+
+    try:
+        text = data.decode("utf-8")
+        doc = tomllib.loads(text)
+    except UnicodeDecodeError as err:
+        raise error(f"is not UTF-8 text (byte {err.start})") from err
+    except tomllib.TOMLDecodeError as err:
+        raise error(f"is not valid TOML: {err}") from err
+    if doc.get("format") != file_format:
+        raise error(
+            f"is not a lumiform {kind}: format = {doc.get('format')!r}, expected {file_format!r}"
         )
-
-    def flags(self, doc: dict[str, Any]) -> list[str]:
-        """The ``flags`` array of OpenCV calibration flag names."""
-        flags = self.get(doc, "flags", list, "")
-        if not all(isinstance(f, str) for f in flags):
-            raise self.error(f"has `flags` = {flags!r}; expected an array of strings")
-        return flags
-
-
-def _kind_name(kinds: tuple[type, ...]) -> str:
-    names = {
-        float: "a number",
-        int: "an integer",
-        str: "a string",
-        list: "an array",
-        dict: "a table",
-    }
-    return " or ".join(names.get(k, k.__name__) for k in kinds)
+    if doc.get("format_version") != version:
+        raise error(
+            f"has format_version = {doc.get('format_version')!r}; this lumiform reads version "
+            f"{version}"
+        )
+    return doc, text
 
 
-def _triple(values: tuple[float, ...]) -> tuple[float, float, float]:
-    """A length-3 tuple (already checked by the reader) typed as such."""
-    return (values[0], values[1], values[2])
+_WRITER = "lumiform.io.write_camera_calibration (or `lumiform calibrate camera`)"
 
 
 def read_camera_calibration(path: str | os.PathLike[str]) -> CameraCalibration:
@@ -287,88 +348,28 @@ def read_camera_calibration(path: str | os.PathLike[str]) -> CameraCalibration:
         or range (the message names the key).
     """
     p = Path(path)
-    reader = _Reader(p)
-    data = _read_bytes(p, "camera calibration file")
-    try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise reader.error(f"is not UTF-8 text (byte {err.start})") from err
-    except tomllib.TOMLDecodeError as err:
-        raise reader.error(f"is not valid TOML: {err}") from err
-    if doc.get("format") != CALIBRATION_FORMAT:
-        raise reader.error(
-            f"is not a lumiform camera calibration: format = {doc.get('format')!r}, "
-            f"expected {CALIBRATION_FORMAT!r}"
-        )
-    version = doc.get("format_version")
-    if version != CALIBRATION_FORMAT_VERSION:
-        raise reader.error(
-            f"has format_version = {version!r}; this lumiform reads version "
-            f"{CALIBRATION_FORMAT_VERSION}"
-        )
-    g = reader.get
-    try:
-        intr = g(doc, "intrinsics", dict, "")
-        dist = g(intr, "distortion", dict, "intrinsics")
-        lens = LensDistortion(
-            **{
-                k: g(dist, k, float, "intrinsics.distortion")
-                for k in ("k1", "k2", "p1", "p2", "k3")
-            }
-        )
-        cam = CameraIntrinsics(
-            g(intr, "fx", float, "intrinsics"),
-            g(intr, "fy", float, "intrinsics"),
-            g(intr, "cx", float, "intrinsics"),
-            g(intr, "cy", float, "intrinsics"),
-            g(intr, "width_px", int, "intrinsics"),
-            g(intr, "height_px", int, "intrinsics"),
-            lens,
-        )
-        brd = g(doc, "board", dict, "")
-        kind = brd.get("kind", "chessboard")
-        board: Chessboard | CharucoBoard
-        if kind == "charuco":
-            board = CharucoBoard(
-                g(brd, "columns", int, "board"),
-                g(brd, "rows", int, "board"),
-                g(brd, "square_mm", float, "board"),
-                g(brd, "marker_mm", float, "board"),
-                g(brd, "dictionary", str, "board"),
-            )
-        elif kind == "chessboard":
-            board = Chessboard(
-                g(brd, "columns", int, "board"),
-                g(brd, "rows", int, "board"),
-                g(brd, "square_mm", float, "board"),
-            )
-        else:
-            raise InputError(f"{p}: [board] kind must be 'chessboard' or 'charuco'; got {kind!r}.")
-        views = tuple(
-            CalibrationView(
-                g(v, "index", int, f"views[{k}]"),
-                g(v, "name", str, f"views[{k}]"),
-                g(v, "rms_px", float, f"views[{k}]"),
-                _triple(reader.floats(v, "rotation_vector_rad", 3, f"views[{k}]")),
-                _triple(reader.floats(v, "translation_mm", 3, f"views[{k}]")),
-            )
-            for k, v in enumerate(reader.tables(doc, "views"))
-        )
-        rejected = reader.rejected_views(doc)
-        flags = reader.flags(doc)
-        factor = g(doc, "outlier_factor", float, "") if "outlier_factor" in doc else None
-        return CameraCalibration(
-            intrinsics=cam,
-            rms_px=g(doc, "rms_px", float, ""),
-            views=views,
-            rejected=rejected,
-            board=board,
-            detector=g(doc, "detector", str, ""),
-            flags=tuple(flags),
-            outlier_factor=factor,
-            outlier_floor_px=g(doc, "outlier_floor_px", float, ""),
-        )
-    except InputError as err:
-        if str(p) in str(err):
-            raise
-        raise reader.error(f"holds an invalid value: {err}") from err
+    doc, text = _load_calibration(
+        p,
+        kind="camera calibration",
+        writer=_WRITER,
+        file_format=CALIBRATION_FORMAT,
+        version=CALIBRATION_FORMAT_VERSION,
+    )
+    f = validate_file(
+        _CameraFile, doc, source=str(p), text=text, fix=f"write the file again with {_WRITER}"
+    )
+    views = tuple(
+        CalibrationView(v.index, v.name, v.rms_px, v.rotation_vector_rad, v.translation_mm)
+        for v in f.views
+    )
+    return CameraCalibration(
+        intrinsics=f.intrinsics.record(),
+        rms_px=f.rms_px,
+        views=views,
+        rejected=tuple(r.record() for r in f.rejected),
+        board=f.board.record(),
+        detector=f.detector,
+        flags=tuple(f.flags),
+        outlier_factor=f.outlier_factor,
+        outlier_floor_px=f.outlier_floor_px,
+    )

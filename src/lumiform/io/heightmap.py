@@ -31,7 +31,7 @@ import numpy as np
 import tifffile
 from pydantic import Field
 
-from lumiform._checks import check_positive, shape_str
+from lumiform._checks import check_memory, check_positive, shape_str
 from lumiform._schema import FileModel, PositivePair, Whole, validate_file
 from lumiform.errors import InputError
 from lumiform.io._atomic import atomic_file
@@ -204,6 +204,11 @@ def read_heightmap_tiff(
             if not tif.pages:
                 raise _unreadable(p, "it holds no image")
             page = tif.pages.first
+            check_memory(
+                2.0 * float(np.prod(page.shape)) * max(page.dtype.itemsize, 8),
+                f"reading height map {p} ({'x'.join(str(n) for n in page.shape)} values)",
+                "check the file (its header states that size)",
+            )
             z = page.asarray()
             description = page.description or ""
             x_tag = page.tags.get("XResolution")

@@ -61,21 +61,31 @@ from __future__ import annotations
 
 import os
 import re
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import tomli_w
+from pydantic import Field
 
+from lumiform._schema import (
+    FileModel,
+    NonNegative,
+    NonNegativeWhole,
+    Positive,
+    PositiveWhole,
+    Text,
+    Triple,
+    Whole,
+    validate_file,
+)
 from lumiform.calibrate.boards import Chessboard
 from lumiform.calibrate.procam import ProcamCalibration, ProcamView
-from lumiform.camera_model import CameraIntrinsics, LensDistortion
+from lumiform.camera_model import CameraIntrinsics
 from lumiform.errors import InputError
 from lumiform.io._atomic import atomic_write_bytes
-from lumiform.io.calibration import _check_finite_doc
-from lumiform.io.calibration import _Reader as _CalibrationReader
-from lumiform.io.images import _read_bytes, read_images
+from lumiform.io.calibration import _check_finite_doc, _Intrinsics, _load_calibration, _Rejected
+from lumiform.io.images import read_images
 
 __all__ = ["read_procam_calibration", "read_procam_captures", "write_procam_calibration"]
 
@@ -177,36 +187,45 @@ def write_procam_calibration(path: str | os.PathLike[str], calibration: ProcamCa
     atomic_write_bytes(Path(path), tomli_w.dumps(doc).encode("utf-8"))
 
 
-class _Reader(_CalibrationReader):
-    """The camera-calibration reader's checks, with this file's name and writer."""
+class _ProcamBoard(FileModel):
+    """``[board]``: a chessboard (inner corners, square side in mm)."""
 
-    kind = "projector-camera calibration"
-    writer = "lumiform.io.procam.write_procam_calibration (or `lumiform calibrate procam`)"
+    columns: PositiveWhole
+    rows: PositiveWhole
+    square_mm: Positive
 
-    def triple(self, table: dict[str, Any], key: str, where: str) -> tuple[float, float, float]:
-        value = self.get(table, key, list, where)
-        if len(value) != 3 or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in value
-        ):
-            name = f"{where}.{key}" if where else key
-            raise self.error(f"has `{name}` = {value!r}; expected 3 numbers")
-        return (float(value[0]), float(value[1]), float(value[2]))
 
-    def intrinsics(self, doc: dict[str, Any], key: str) -> CameraIntrinsics:
-        table = self.get(doc, key, dict, "")
-        dist = self.get(table, "distortion", dict, key)
-        lens = LensDistortion(
-            **{k: self.get(dist, k, float, f"{key}.distortion") for k in _LENS_KEYS}
-        )
-        return CameraIntrinsics(
-            self.get(table, "fx", float, key),
-            self.get(table, "fy", float, key),
-            self.get(table, "cx", float, key),
-            self.get(table, "cy", float, key),
-            self.get(table, "width_px", int, key),
-            self.get(table, "height_px", int, key),
-            lens,
-        )
+class _ProcamView(FileModel):
+    """``[[views]]``: one pose used, its residuals, corners and pose."""
+
+    index: NonNegativeWhole
+    name: str
+    camera_rms_px: NonNegative
+    projector_rms_px: NonNegative
+    corners: NonNegativeWhole
+    rotation_vector_rad: Triple
+    translation_mm: Triple
+
+
+class _ProcamFile(FileModel):
+    """A projector–camera calibration file (the module documentation shows one)."""
+
+    format: str
+    format_version: Whole
+    camera_rms_px: NonNegative
+    projector_rms_px: NonNegative
+    stereo_rms_px: NonNegative
+    flags: list[Text]
+    rotation_vector_rad: Triple
+    translation_mm: Triple
+    camera: _Intrinsics
+    projector: _Intrinsics
+    board: _ProcamBoard
+    views: list[_ProcamView] = Field(default_factory=list)
+    rejected: list[_Rejected] = Field(default_factory=list)
+
+
+_WRITER = "lumiform.io.procam.write_procam_calibration (or `lumiform calibrate procam`)"
 
 
 def read_procam_calibration(path: str | os.PathLike[str]) -> ProcamCalibration:
@@ -230,63 +249,41 @@ def read_procam_calibration(path: str | os.PathLike[str]) -> ProcamCalibration:
         key or holds a wrong value (the message names the key).
     """
     p = Path(path)
-    reader = _Reader(p)
-    data = _read_bytes(p, "projector-camera calibration file")
-    try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise reader.error(f"is not UTF-8 text (byte {err.start})") from err
-    except tomllib.TOMLDecodeError as err:
-        raise reader.error(f"is not valid TOML: {err}") from err
-    if doc.get("format") != PROCAM_FORMAT:
-        raise reader.error(
-            f"is not a lumiform projector-camera calibration: format = {doc.get('format')!r}, "
-            f"expected {PROCAM_FORMAT!r}"
+    doc, text = _load_calibration(
+        p,
+        kind="projector-camera calibration",
+        writer=_WRITER,
+        file_format=PROCAM_FORMAT,
+        version=PROCAM_FORMAT_VERSION,
+    )
+    f = validate_file(
+        _ProcamFile, doc, source=str(p), text=text, fix=f"write the file again with {_WRITER}"
+    )
+    views = tuple(
+        ProcamView(
+            v.index,
+            v.name,
+            v.camera_rms_px,
+            v.projector_rms_px,
+            v.corners,
+            v.rotation_vector_rad,
+            v.translation_mm,
         )
-    if doc.get("format_version") != PROCAM_FORMAT_VERSION:
-        raise reader.error(
-            f"has format_version = {doc.get('format_version')!r}; this lumiform reads version "
-            f"{PROCAM_FORMAT_VERSION}"
-        )
-    g = reader.get
-    try:
-        brd = g(doc, "board", dict, "")
-        board = Chessboard(
-            g(brd, "columns", int, "board"),
-            g(brd, "rows", int, "board"),
-            g(brd, "square_mm", float, "board"),
-        )
-        views = tuple(
-            ProcamView(
-                g(v, "index", int, f"views[{k}]"),
-                g(v, "name", str, f"views[{k}]"),
-                g(v, "camera_rms_px", float, f"views[{k}]"),
-                g(v, "projector_rms_px", float, f"views[{k}]"),
-                g(v, "corners", int, f"views[{k}]"),
-                reader.triple(v, "rotation_vector_rad", f"views[{k}]"),
-                reader.triple(v, "translation_mm", f"views[{k}]"),
-            )
-            for k, v in enumerate(reader.tables(doc, "views"))
-        )
-        rejected = reader.rejected_views(doc)
-        flags = reader.flags(doc)
-        return ProcamCalibration(
-            camera=reader.intrinsics(doc, "camera"),
-            projector=reader.intrinsics(doc, "projector"),
-            rotation_vector_rad=reader.triple(doc, "rotation_vector_rad", ""),
-            translation_mm=reader.triple(doc, "translation_mm", ""),
-            camera_rms_px=g(doc, "camera_rms_px", float, ""),
-            projector_rms_px=g(doc, "projector_rms_px", float, ""),
-            stereo_rms_px=g(doc, "stereo_rms_px", float, ""),
-            views=views,
-            rejected=rejected,
-            board=board,
-            flags=tuple(flags),
-        )
-    except InputError as err:
-        if str(p) in str(err):
-            raise
-        raise reader.error(f"holds an invalid value: {err}") from err
+        for v in f.views
+    )
+    return ProcamCalibration(
+        camera=f.camera.record(),
+        projector=f.projector.record(),
+        rotation_vector_rad=f.rotation_vector_rad,
+        translation_mm=f.translation_mm,
+        camera_rms_px=f.camera_rms_px,
+        projector_rms_px=f.projector_rms_px,
+        stereo_rms_px=f.stereo_rms_px,
+        views=views,
+        rejected=tuple(r.record() for r in f.rejected),
+        board=Chessboard(f.board.columns, f.board.rows, f.board.square_mm),
+        flags=tuple(f.flags),
+    )
 
 
 _FRAME = re.compile(r"graycode_(\d+)\.(png|tif|tiff|bmp|jpg|jpeg)", re.IGNORECASE)

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from lumiform._checks import shape_str
+from lumiform._checks import check_memory, shape_str
 from lumiform.errors import InputError
 from lumiform.io._atomic import (
     atomic_folder,
@@ -353,6 +353,20 @@ def _check_entries(doc: Mapping[str, Any], folder: Path) -> dict[str, list[dict[
     return by_role
 
 
+def _check_scan_memory(by_role: Mapping[str, list[dict[str, Any]]], folder: Path) -> None:
+    """Refuse, before decoding, a scan whose images would not fit in memory."""
+    total = 0.0
+    for group in by_role.values():
+        for entry in group:
+            total += float(np.prod(entry["shape"])) * np.dtype(entry["dtype"]).itemsize
+    # the stacks, plus one decoded image and the file bytes at a time
+    check_memory(
+        1.1 * total,
+        f"reading the scan {folder} ({sum(len(g) for g in by_role.values())} images)",
+        "check the shapes recorded in scan.toml, or read it on a machine with more memory",
+    )
+
+
 def _load_frame(folder: Path, entry: Mapping[str, Any]) -> np.ndarray:
     path = folder / entry["file"]
     if not path.is_file():
@@ -436,6 +450,7 @@ def read_scan(folder: str | os.PathLike[str]) -> Scan:
         )
     doc = _load_toml(path)
     by_role = _check_entries(doc, path)
+    _check_scan_memory(by_role, path)
     frames = {
         role: np.stack([_load_frame(path, entry) for entry in group])
         for role, group in by_role.items()

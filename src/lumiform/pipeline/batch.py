@@ -23,6 +23,8 @@ no files.
 
 On a cluster the workers open the same paths as the caller (a shared file
 system), and the recipe's reference is loaded once per worker process. Local
+workers exit as soon as the calling process dies (a ``kill -9`` of the batch
+leaves no worker writing reports). Local
 workers are started by ``forkserver`` (``spawn`` where there is none), never by
 ``fork``, so — as always with those start methods — a script that calls
 :func:`run_batch` with more than one worker must do so under
@@ -279,11 +281,34 @@ _DIED = (
 )
 
 
+def _exit_with_parent() -> None:
+    """In a worker: exit at once when the batch's process dies (killed, crashed).
+
+    A worker otherwise goes on with its item after its parent is gone — writing
+    a report nobody records — until it next asks for work. A daemon thread waits
+    on the parent's sentinel (ready when the parent ends, for ``forkserver`` and
+    ``spawn`` workers alike) and ends the worker; what it was writing stays a
+    temporary that the next run removes (:mod:`lumiform.io._atomic`).
+    """
+    import threading
+    from multiprocessing.connection import wait
+
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        wait([parent.sentinel])
+        os._exit(EXIT_INTERNAL)
+
+    threading.Thread(target=watch, name="lumiform-parent-watch", daemon=True).start()
+
+
 def _round(
     sources: list[str], recipe_path: str, n: int, ctx: Any, task: Task, broken: list[str]
 ) -> Iterator[BatchItem]:
     """One pool of `n` processes over `sources`; the sources a dead worker took go to `broken`."""
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_exit_with_parent)
     try:
         futures: dict[Future[BatchItem], str] = {
             pool.submit(task, source, recipe_path): source for source in sources

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from rich.table import Table
 
+from lumiform._checks import check_seed
 from lumiform.errors import InputError
 from lumiform.inspect import build_golden_model, inspect_heightmap, parse_recipe
 from lumiform.sim.defects import InjectedDefect, Variation, simulate_part_heightmap
@@ -294,7 +295,7 @@ def run_inspection_demo(
                 "or remove it."
             )
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     plan = demo_plan(rng, n_parts)
     recipe = parse_recipe(DEMO_RECIPE, source="recipe.toml")
     variation = Variation()

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from lumiform import io as lio
-from lumiform._checks import check_choice
+from lumiform._checks import check_choice, check_memory, check_seed
 from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
 from lumiform.colorring.model import ColorRingRig
 from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
@@ -98,10 +98,14 @@ def simulate_ring_scan(
     """
     check_choice(mode, MODES, "mode")
     check_choice(crosstalk, ("bayer", "3ccd"), "crosstalk")
+    check_seed(seed)
     obj = ring_part(part)
     H, W = (int(v) for v in shape)
     if H < 8 or W < 8:
         raise InputError(f"`shape` must be at least 8 x 8 pixels; got {shape!r}.")
+    check_memory(  # about 300 bytes per pixel at the peak (measured)
+        300.0 * H * W, f"simulating a {W} x {H} px ring scan", "give a smaller image size"
+    )
     px = (_FIELD_MM[0] / W, _FIELD_MM[1] / H)
     cam = OrthographicCamera(W, H, px, bit_depth=16)
     mix = BAYER_CROSSTALK if crosstalk == "bayer" else None

@@ -25,6 +25,7 @@ import numpy as np
 
 from lumiform import io as lio
 from lumiform import structured
+from lumiform._checks import check_memory, check_seed
 from lumiform.errors import CalibrationError, InputError
 from lumiform.pipeline.plausibility import check_distinct
 from lumiform.structured import DecodeResult, PatternSet, ReferencePlaneModel
@@ -167,7 +168,14 @@ def simulate_sl_scan(
     """
     from lumiform.sim import structured as sls
 
+    check_seed(seed)
     rig = sls.seed_rig(width_px, height_px)
+    check_memory(  # about 4.5 kB per camera pixel at the peak (measured at 400 x 300 and
+        # 1600 x 1200: 0.64 and 8 GB), for the captures and the calibration targets
+        4500.0 * width_px * height_px,
+        f"simulating a {width_px} x {height_px} px structured-light scan",
+        "simulate a smaller camera (`width_px`, `height_px`; --width/--height)",
+    )
     ps = structured.make_patterns(1024, 768)
     world = sls.make_scene(scene, distance_mm=distance_mm, radius_mm=radius_mm)
     cap = sls.render_structured(world, ps, rig, seed=seed)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lumiform._checks import check_positive
+from lumiform._checks import check_memory, check_positive, check_seed
 from lumiform._grid import grid_mm
 from lumiform.errors import InputError
 from lumiform.sim.camera import OrthographicCamera
@@ -374,7 +374,13 @@ def simulate_ps_scan(
         nominal size (no light directions or positions).
     """
     rig = rig or PhotometricRig()
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
+    cam = rig.camera
+    check_memory(  # about 250 bytes per rendered sub-pixel at the peak (measured)
+        250.0 * rig.supersample**2 * cam.width_px * cam.height_px,
+        f"simulating a {cam.width_px} x {cam.height_px} px scan (supersample {rig.supersample})",
+        "simulate a smaller camera or a lower supersample",
+    )
     part_obj = get_part(part)
     images = render_photometric(part_obj, rig, rng)
     sphere = render_chrome_sphere(rig, rng)

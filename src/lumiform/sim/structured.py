@@ -436,6 +436,20 @@ def make_scene(
     >>> make_scene("sphere", distance_mm=400.0).centre_mm.tolist()
     [0.0, 0.0, 380.17]
     """
+    try:
+        distance_mm = float(distance_mm)
+    except (TypeError, ValueError):
+        raise InputError(f"`distance_mm` must be a number; got {distance_mm!r}.") from None
+    if not np.isfinite(distance_mm):
+        raise InputError(
+            f"`distance_mm` (the scene's height above the reference plane) must be a finite "
+            f"number of mm; got {distance_mm!r}."
+        )
+    if name == "sphere" and distance_mm <= 0:
+        raise InputError(
+            f"`distance_mm` is the ball's top above the reference plane and must be > 0; got "
+            f"{distance_mm!r}."
+        )
     if name == "plane":
         return PlaneScene(distance_mm)
     if name == "sphere":
@@ -711,6 +725,9 @@ def seed_rig(
     still covers the camera's view 600 mm above the plane), lens aperture 4 mm
     focused on the reference plane, camera lens blur 0.7 px.
     """
+    for name, value in (("width_px", width_px), ("height_px", height_px)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 2:
+            raise InputError(f"`{name}` must be a whole number of pixels >= 2; got {value!r}.")
     pitch = field_mm / width_px
     cam = OrthographicCamera(width_px, height_px, (pitch, pitch), bit_depth=12, noise=noise)
     return StructuredLightRig(

@@ -143,6 +143,10 @@ class SQLiteStore(_SQLStore):
                 )
         if not self.readonly:
             conn.execute("PRAGMA synchronous = FULL")
+            # take the write lock once: a store that cannot be written says so now, before
+            # an inspection, a report or a result file is made, not after them
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("ROLLBACK")
 
     def _connection(self) -> sqlite3.Connection:
         if self._conn is None:

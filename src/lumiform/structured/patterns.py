@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lumiform._checks import check_choice
+from lumiform._checks import check_choice, check_memory
 from lumiform.errors import InputError
 
 __all__ = ["SCHEMES", "PatternSet", "make_patterns"]
@@ -286,11 +286,29 @@ def make_patterns(
     check_choice(scheme, SCHEMES, "scheme")
     check_choice(axis, ("x", "y", "xy"), "axis")
     for name, value in (("width", width), ("height", height)):
-        if int(value) != value or value < 2:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float | np.integer | np.floating)
+            or not math.isfinite(value)
+            or int(value) != value
+            or value < 2
+        ):
             raise InputError(
                 f"`{name}` must be an integer >= 2 (projector pixels); got {value!r}."
             )
     width, height = int(width), int(height)
+    # about 2.5 bytes per pixel and pattern at the peak (measured); Gray xy has the most
+    frames = {
+        "seed": 10,
+        "gray": 4 * math.ceil(math.log2(max(width, height))) + 2,
+        "phase": (steps if isinstance(steps, int) and steps > 0 else 4)
+        * (len(periods_px) if isinstance(periods_px, tuple | list) and periods_px else 3),
+    }[scheme]
+    check_memory(
+        2.5 * frames * width * height,
+        f"a {width} x {height} px {scheme} pattern set",
+        "give the projector's resolution in pixels (width x height)",
+    )
     if axis == "xy" and scheme != "gray":
         raise InputError(f"`axis='xy'` is only available for scheme 'gray'; got {scheme!r}.")
     unused = {
