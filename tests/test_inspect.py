@@ -435,8 +435,11 @@ def test_recipe_reconstruction_table():
     from lumiform.inspect import parse_recipe
 
     base = 'name = "p"\n'
-    plain = parse_recipe(base)
-    chosen = parse_recipe(base + '[reconstruction]\nmethod = "robust"\nintegrator = "poisson"\n')
+    judged = '[[measurement]]\nname = "h"\ntool = "height"\nmax = 1\n'  # after the tables
+    plain = parse_recipe(base + judged)
+    chosen = parse_recipe(
+        base + '[reconstruction]\nmethod = "robust"\nintegrator = "poisson"\n' + judged
+    )
     assert (plain.reconstruction.method, plain.reconstruction.integrator) == ("ls", "dct")
     assert (chosen.reconstruction.method, chosen.reconstruction.integrator) == (
         "robust",
@@ -447,6 +450,6 @@ def test_recipe_reconstruction_table():
     with pytest.raises(
         InputError, match=r"line 3: key 'method' in \[reconstruction\]: must be one of"
     ):
-        parse_recipe(base + '[reconstruction]\nmethod = "magic"\n')
+        parse_recipe(base + '[reconstruction]\nmethod = "magic"\n' + judged)
     with pytest.raises(InputError, match="near_light"):
-        parse_recipe(base + "[reconstruction]\nnear_light = 1\n")
+        parse_recipe(base + "[reconstruction]\nnear_light = 1\n" + judged)

@@ -120,7 +120,8 @@ def test_check_rig_accepts_the_rig_and_names_both_values_otherwise():
         "pixel_size_mm": "ok",
         "resolution_px": "ok",
     }
-    assert check_rig(parse_recipe('name = "no rig"\n'), {}) == {}
+    no_rig = 'name = "no rig"\n[[measurement]]\nname = "h"\ntool = "height"\nmax = 1\n'
+    assert check_rig(parse_recipe(no_rig), {}) == {}
 
 
 def test_inspect_heightmap_checks_the_map_and_the_scan():

@@ -82,7 +82,7 @@ def test_reconstruct_sl_bad_input(sl_scan, tmp_path, capsys):
     dark = Scan({"part": np.zeros_like(scan.images)}, dict(scan.meta))
     lio.write_scan(dark, tmp_path / "dark")
     assert main(["reconstruct", "sl", str(tmp_path / "dark"), "--out", str(tmp_path / "o")]) == 2
-    assert "57600 dark" in capsys.readouterr().err
+    assert "blank (every pixel 0)" in capsys.readouterr().err  # pipeline.plausibility
     with pytest.raises(InputError, match="do not match"):
         bad = dict(pipeline_sl.pattern_meta(make_patterns(64, 8)))
         bad["roles"] = bad["roles"][:-1]

@@ -209,7 +209,8 @@ def validate_file(
         line = toml_line(text, loc) if text is not None and loc else None
         where = f"{source}, line {line}" if line else source
         named = key and first.get("type") != "value_error"  # a validator's text names its keys
-        message = f"{where}: `{key}` {_sentence(first)}" if named else f"{where}: {_sentence(first)}"
+        what = _sentence(first)
+        message = f"{where}: `{key}` {what}" if named else f"{where}: {what}"
         found = first.get("input")
         if first.get("type") != "missing" and not isinstance(found, Mapping):
             shown = repr(found)

@@ -374,8 +374,9 @@ def _segment_sphere(mean_image: np.ndarray) -> np.ndarray:
     low, high = float(mean_image.min()), float(mean_image.max())
     if not high > low:
         raise CalibrationError(
-            f"cannot find the sphere: the mean image is flat (every pixel {low:g}). "
-            "Pass `mask`, a boolean image of the sphere."
+            f"cannot find the sphere: the mean image is flat (every pixel {low:g}), so the "
+            "chrome-sphere images show nothing: check the exposure and that the sphere is in "
+            "the field (from Python, `mask` can give the sphere's pixels)."
         )
     scaled = np.round((mean_image - low) * (255.0 / (high - low))).astype(np.uint8)
     _, fg = cv2.threshold(scaled, 0, 1, cv2.THRESH_BINARY | cv2.THRESH_OTSU)

@@ -90,17 +90,6 @@ class Defect:
         out["bbox_mm"] = list(self.bbox_mm)
         return out
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Defect:
-        """Inverse of :meth:`to_dict`."""
-        try:
-            fields = {k: data[k] for k in cls.__dataclass_fields__ if k in data}
-            fields["centroid_mm"] = tuple(float(v) for v in data["centroid_mm"])
-            fields["bbox_mm"] = tuple(float(v) for v in data["bbox_mm"])
-            return cls(**fields)
-        except (KeyError, TypeError, ValueError) as err:
-            raise InputError(f"a stored defect is malformed ({err}); got {data!r}.") from None
-
 
 def find_defects(
     deviation: HeightMap,

@@ -337,7 +337,8 @@ def parse_recipe(text: str, /, *, source: str = "<recipe>") -> Recipe:
     InputError
         A TOML syntax error (with the parser's line and column), an unknown
         key, a value of the wrong type or unit, contradictory or missing
-        limits, duplicate names; the message names the line and the key.
+        limits, duplicate names, or nothing to judge (no measurement and no
+        defect rule); the message names the line and the key.
 
     Examples
     --------
@@ -426,6 +427,12 @@ def parse_recipe(text: str, /, *, source: str = "<recipe>") -> Recipe:
         _measurement(ctx, m, i) for i, m in enumerate(ctx.array(data, "measurement"))
     )
     rules = tuple(_rule(ctx, r, i) for i, r in enumerate(ctx.array(data, "defect_rule")))
+    if not measurements and not rules:
+        raise ctx.error(
+            ("name",),
+            "the recipe judges nothing: it has no [[measurement]] and no [[defect_rule]], so "
+            "every part — a cracked one too — would PASS. Add at least one of them.",
+        )
     names_by_kind = {
         "measurement": [m.name for m in measurements],
         "defect_rule": [r.name for r in rules],

@@ -15,13 +15,23 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import Field, Strict, model_validator
 
+from lumiform._schema import (
+    FileModel,
+    NonNegative,
+    NonNegativeWhole,
+    Number,
+    Positive,
+    Text,
+    validate_file,
+)
 from lumiform.errors import InputError
 from lumiform.inspect.compare import Comparison
-from lumiform.inspect.defects import Defect
+from lumiform.inspect.defects import DEFECT_KINDS, Defect
 from lumiform.inspect.recipe import TOOLS, DefectRule, MeasurementSpec, Recipe
 from lumiform.measure import (
     areal_parameters,
@@ -148,31 +158,102 @@ class InspectionResult:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> InspectionResult:
-        """Inverse of :meth:`to_dict` (raises InputError on a malformed result)."""
-        if data.get("format") != RESULT_FORMAT:
+    def from_dict(
+        cls, data: Mapping[str, Any], /, *, source: str = "the inspection result"
+    ) -> InspectionResult:
+        """Inverse of :meth:`to_dict`, validated (:class:`_ResultFile`).
+
+        Raises
+        ------
+        InputError
+            Not a lumiform result (``format``), or a key missing, unknown or of
+            the wrong type or range (a verdict other than PASS/FAIL, or one that
+            contradicts the judgements); the message names `source` and the key.
+        """
+        if not isinstance(data, Mapping) or data.get("format") != RESULT_FORMAT:
+            got = data.get("format") if isinstance(data, Mapping) else type(data).__name__
             raise InputError(
-                f"not a lumiform inspection result: format {data.get('format')!r}, "
+                f"{source} is not a lumiform inspection result: format {got!r}, "
                 f"expected {RESULT_FORMAT!r}."
             )
-        try:
-            judgements = tuple(
-                Judgement(**{k: v for k, v in j.items() if k != "verdict"})
-                for j in data["judgements"]
+        f = validate_file(_ResultFile, data, source=source)
+        return cls(
+            verdict=f.verdict,
+            recipe_name=f.recipe.name,
+            recipe_hash=f.recipe.hash,
+            judgements=tuple(Judgement(**j.model_dump(exclude={"verdict"})) for j in f.judgements),
+            measurements=dict(f.measurements),
+            defects=tuple(Defect(**d.model_dump()) for d in f.defects),
+            detections=tuple(f.detections),
+            alignment=f.alignment,
+            meta=dict(f.meta),
+        )
+
+
+class _JudgementEntry(FileModel):
+    name: Text
+    kind: Literal["measurement", "defect_rule"]
+    passed: Annotated[bool, Strict()]
+    reason: str
+    value: Number | None
+    lower: Number | None
+    upper: Number | None
+    unit: str
+    verdict: Literal["PASS", "FAIL"] | None = None
+
+    @model_validator(mode="after")
+    def _verdict_matches(self) -> _JudgementEntry:
+        if self.verdict is not None and (self.verdict == "PASS") != self.passed:
+            raise ValueError(
+                f"judgement {self.name!r} says verdict = {self.verdict!r} but passed = "
+                f"{str(self.passed).lower()}"
             )
-            return cls(
-                verdict=str(data["verdict"]),
-                recipe_name=str(data["recipe"]["name"]),
-                recipe_hash=str(data["recipe"]["hash"]),
-                judgements=judgements,
-                measurements={str(k): v for k, v in data["measurements"].items()},
-                defects=tuple(Defect.from_dict(d) for d in data["defects"]),
-                detections=tuple((d[0], d[1]) for d in data.get("detections", [])),
-                alignment=data.get("alignment"),
-                meta=dict(data.get("meta", {})),
+        return self
+
+
+class _DefectEntry(FileModel):
+    kind: Literal[DEFECT_KINDS]  # type: ignore[valid-type]
+    area_mm2: NonNegative
+    max_depth_mm: NonNegative
+    volume_mm3: NonNegative
+    peak_deviation_mm: Number
+    centroid_mm: tuple[Number, Number]
+    bbox_mm: tuple[Number, Number, Number, Number]
+    length_mm: NonNegative
+    width_mm: NonNegative
+    n_pixels: NonNegativeWhole
+    max_score: NonNegative | None = None
+    threshold_mm: Positive | None = None
+    threshold_sigma: Positive | None = None
+
+
+class _RecipeEntry(FileModel):
+    name: str
+    hash: Text
+
+
+class _ResultFile(FileModel):
+    """A result as :meth:`InspectionResult.to_dict` writes it (JSON; NaN written as null)."""
+
+    format: Literal["lumiform.inspection/1"]
+    verdict: Literal["PASS", "FAIL"]
+    recipe: _RecipeEntry
+    judgements: list[_JudgementEntry]
+    measurements: dict[str, Number | None]
+    defects: list[_DefectEntry]
+    detections: list[tuple[Positive | None, Positive | None]] = Field(default_factory=list)
+    alignment: dict[str, Any] | None = None
+    meta: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _verdict_of_the_judgements(self) -> _ResultFile:
+        failed = [j.name for j in self.judgements if not j.passed]
+        if (self.verdict == "PASS") != (not failed):
+            raise ValueError(
+                f"verdict = {self.verdict!r} contradicts the judgements "
+                f"({'failed: ' + ', '.join(failed) if failed else 'all passed'})"
             )
-        except (KeyError, TypeError, AttributeError) as err:
-            raise InputError(f"the inspection result is malformed: {err!r}.") from None
+        return self
 
 
 def _region_mask(hm: HeightMap, region: tuple[float, float, float, float]) -> np.ndarray:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from lumiform._schema import FileModel, NonNegative, PositivePair, PositiveWhole, validate_file
 from lumiform.errors import InputError
 from lumiform.inspect import GoldenModel, InspectionResult, Recipe, parse_recipe
 from lumiform.inspect.cad import render_heightmap
@@ -140,26 +141,69 @@ def write_golden_model(path: str | os.PathLike[str], model: GoldenModel, /) -> N
     atomic_write_bytes(path, buf.getvalue())
 
 
+class _GoldenHeader(FileModel):
+    """The scalars of a golden-model NPZ (its arrays are checked beside it)."""
+
+    pixel_size_mm: PositivePair
+    n_parts: PositiveWhole
+    min_spread_mm: NonNegative
+
+
+_GOLDEN_KEYS = ("mean_mm", "spread_mm", "pixel_size_mm", "n_parts", "min_spread_mm")
+
+
 def read_golden_model(path: str | os.PathLike[str], /) -> GoldenModel:
-    """Read a golden model written by :func:`write_golden_model`."""
+    """Read a golden model written by :func:`write_golden_model`.
+
+    Raises
+    ------
+    InputError
+        Not an NPZ of the five arrays, a scalar of the wrong type or range (pixel
+        size > 0, ``n_parts`` >= 1, ``min_spread_mm`` >= 0), mean and spread of
+        other shapes than one (H, W) map, infinite heights, or a negative or
+        non-finite spread where the mean is valid; the message names the array.
+    """
     p = Path(path)
     data = _read_bytes(p, "golden model")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            mean = npz["mean_mm"]
-            spread = npz["spread_mm"]
-            size = tuple(float(v) for v in npz["pixel_size_mm"])
-            n_parts = int(npz["n_parts"])
-            floor = float(npz["min_spread_mm"])
-    except (KeyError, ValueError, OSError, zipfile.BadZipFile) as err:
+            missing = [k for k in _GOLDEN_KEYS if k not in npz.files]
+            if missing:
+                raise InputError(
+                    f"{p} is not a lumiform golden model: it lacks {', '.join(missing)}. "
+                    "Build it again from good parts."
+                )
+            arrays = {k: npz[k] for k in _GOLDEN_KEYS}
+    except (ValueError, OSError, zipfile.BadZipFile) as err:
         raise InputError(f"{p} is not a lumiform golden model ({err}).") from None
-    if mean.shape != spread.shape or len(size) != 2:
-        raise InputError(f"{p}: mean and spread differ in shape; the file is damaged.")
+    head = validate_file(
+        _GoldenHeader,
+        {k: arrays[k].tolist() for k in ("pixel_size_mm", "n_parts", "min_spread_mm")},
+        source=f"golden model {p}",
+        fix="build the model again from good parts",
+    )
+    mean, spread = arrays["mean_mm"], arrays["spread_mm"]
+    if mean.ndim != 2 or mean.shape != spread.shape or mean.dtype.kind != "f":
+        raise InputError(
+            f"golden model {p}: `mean_mm` {mean.shape} and `spread_mm` {spread.shape} must be "
+            "one (H, W) map of heights each; the file is damaged: build it again."
+        )
+    valid = np.isfinite(mean)
+    if np.isinf(mean).any() or not valid.any():
+        raise InputError(
+            f"golden model {p}: `mean_mm` holds infinite values or no valid height; the file "
+            "is damaged: build it again."
+        )
+    if not (np.isfinite(spread[valid]).all() and (spread[valid] >= 0).all()):
+        raise InputError(
+            f"golden model {p}: `spread_mm` holds negative or non-finite values where the mean "
+            "is valid; the file is damaged: build it again."
+        )
     return GoldenModel(
-        mean=HeightMap(mean, (size[0], size[1]), {"source": str(p)}),
+        mean=HeightMap(mean, head.pixel_size_mm, {"source": str(p)}),
         spread_mm=spread,
-        n_parts=n_parts,
-        min_spread_mm=floor,
+        n_parts=head.n_parts,
+        min_spread_mm=head.min_spread_mm,
     )
 
 
@@ -195,4 +239,4 @@ def read_result(path: str | os.PathLike[str], /) -> InspectionResult:
         raise InputError(f"{p} is not a JSON inspection result ({err}).") from None
     if not isinstance(payload, dict):
         raise InputError(f"{p} is not a JSON inspection result (top level is not an object).")
-    return InspectionResult.from_dict(payload)
+    return InspectionResult.from_dict(payload, source=str(p))

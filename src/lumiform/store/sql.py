@@ -106,7 +106,7 @@ class StoredInspection:
     @property
     def result(self) -> InspectionResult:
         """The stored :class:`~lumiform.inspect.InspectionResult` (without the maps)."""
-        return InspectionResult.from_dict(self.payload)
+        return InspectionResult.from_dict(self.payload, source=f"stored inspection {self.id}")
 
     @property
     def payload(self) -> dict[str, Any]:
