@@ -12,6 +12,7 @@ radians unless a name ends in ``_deg``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,6 +178,30 @@ class Scan:
 
     @property
     def pixel_size_mm(self) -> tuple[float, float] | None:
-        """Camera pixel size on the base plane, if the rig states it."""
-        size = self.meta.get("camera", {}).get("pixel_size_mm")
-        return None if size is None else (float(size[0]), float(size[1]))
+        """Camera pixel size on the base plane, if the rig states it.
+
+        Raises
+        ------
+        InputError
+            The meta states it, but not as two finite numbers > 0 (a scan read
+            from a folder is validated on reading; this guards scans built in
+            memory).
+        """
+        camera = self.meta.get("camera", {})
+        size = camera.get("pixel_size_mm") if isinstance(camera, Mapping) else None
+        if size is None:
+            return None
+        ok = (
+            isinstance(size, list | tuple)
+            and len(size) == 2
+            and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and 0 < v < math.inf
+                for v in size
+            )
+        )
+        if not ok:
+            raise InputError(
+                "scan.toml: `camera.pixel_size_mm` must be two numbers > 0 [dx, dy] in mm; "
+                f"got {size!r}."
+            )
+        return (float(size[0]), float(size[1]))

@@ -145,7 +145,7 @@ def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
     [True]
     """
     root = Path(folder)
-    removed = []
+    removed: list[Path] = []
     try:
         names = os.listdir(root)
     except OSError:

@@ -204,8 +204,9 @@ def read_heightmap_tiff(
             if not tif.pages:
                 raise _unreadable(p, "it holds no image")
             page = tif.pages.first
+            itemsize = 8 if page.dtype is None else max(page.dtype.itemsize, 8)
             check_memory(
-                2.0 * float(np.prod(page.shape)) * max(page.dtype.itemsize, 8),
+                2.0 * float(np.prod(page.shape)) * itemsize,
                 f"reading height map {p} ({'x'.join(str(n) for n in page.shape)} values)",
                 "check the file (its header states that size)",
             )
