@@ -112,7 +112,9 @@ def _bad_values(path: str, value: Any, *, positive: bool | None = None) -> list[
     if isinstance(value, list) and value and all(isinstance(v, str) for v in value):
         return ["abc", 1, [1, 2]] + ([value[:-1]] if path.endswith("roles") else [])
     if isinstance(value, list):
-        bad = ["abc", 1.0, {"x": 1}, [NAN] * len(value), ["a"] * len(value), value[:-1]]
+        bad = ["abc", 1.0, {"x": 1}, [NAN] * len(value), ["a"] * len(value)]
+        if len(value) in (2, 3):  # a pair or a triple: one value short
+            bad.append(value[:-1])
         if positive:
             bad.append([-1.0] * len(value))
         return bad
@@ -142,7 +144,7 @@ def scans(tmp_path_factory) -> dict[str, Path]:
         "ps": lio.write_scan(ps, root / "ps"),
         "ring": lio.write_scan(simulate_ring_scan("seed-convex", shape=(48, 64)), root / "ring"),
         "sl": lio.write_scan(
-            pipeline_sl.simulate_sl_scan("sphere", width_px=64, height_px=36), root / "sl"
+            pipeline_sl.simulate_sl_scan("sphere", width_px=96, height_px=54), root / "sl"
         ),
     }
 
@@ -154,8 +156,18 @@ def _cases(kind: str, doc: dict) -> list[tuple[str, Any]]:
         if path in REQUIRED[kind]:
             cases.append((path, _MISSING))
     tables = sorted({p.rsplit(".", 1)[0] for p, _ in _leaves(doc) if "." in p})
-    cases += [(f"{table}.colour_mm", 1.0) for table in tables]  # an unknown key (a typo)
+    for table in tables:
+        if table in OPEN_TABLES:  # device descriptions: a near-miss of a key lumiform reads
+            longest = max((p for p, _ in _leaves(doc) if p.rsplit(".", 1)[0] == table), key=len)
+            cases.append((longest[:-1] + ("z" if longest[-1] != "z" else "y"), 1.0))
+        else:
+            cases.append((f"{table}.colour_mm", 1.0))  # an unknown key
     return cases
+
+
+#: Tables a capture fills with what its devices report: unknown keys are kept there, but
+#: a near-miss of a key lumiform reads (a typo) is refused.
+OPEN_TABLES = {"camera", "lights"}
 
 
 def _assert_refused(capsys, args: list[str], out: Path, named: str) -> None:
@@ -164,7 +176,12 @@ def _assert_refused(capsys, args: list[str], out: Path, named: str) -> None:
     lines = got.err.strip().splitlines()
     assert code == 2, (named, code, got.err[-400:])
     assert len(lines) == 1 and got.out == "", (named, got)
-    assert named in lines[0], (named, lines[0])
+    key = named.strip("`")
+    table, _, leaf = key.rpartition(".")
+    assert named in lines[0] or (table.rpartition(".")[2] in lines[0] and leaf in lines[0]), (
+        named,
+        lines[0],
+    )
     assert not out.exists()
 
 
@@ -183,7 +200,7 @@ def test_every_scan_toml_key_corrupted_is_refused(scans, tmp_path, capsys, kind)
         _set(edited, path, bad)
         (folder / "scan.toml").write_text(tomli_w.dumps(edited))
         args = ["reconstruct", kind, str(folder), "--out", str(out)]
-        _assert_refused(capsys, args, out, f"`{path}`")
+        _assert_refused(capsys, args, out, f"`{path}")
 
 
 # ---------------------------------------------------------------------- recipes

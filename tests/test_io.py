@@ -69,11 +69,11 @@ def _scan(k_part: int = 4) -> Scan:
         },
         "lights": {
             "count": 4,
-            "directions": np.array([[0.5, 0.0, 0.866], [0.0, 0.5, 0.866]]),
+            "directions": np.array([[0.5, 0.0, 0.866], [0.0, 0.5, 0.866], [-0.5, 0.0, 0.866]]),
             "ring": {"radius_mm": 60.0, "enabled": [True, False, True, True]},
         },
-        "part": {"name": "pyramid", "true": {"height_mm": np.float32(5.5)}},
-        "notes": [{"who": "test", "value": 1}],
+        "part": {"name": "pyramid", "height_mm": np.float32(5.5)},
+        "notes": [{"who": "test", "value": 1, "true": {"height_mm": np.float32(5.5)}}],
     }
     return Scan(frames, meta)
 
@@ -90,11 +90,11 @@ def _plain_meta() -> dict:
         },
         "lights": {
             "count": 4,
-            "directions": [[0.5, 0.0, 0.866], [0.0, 0.5, 0.866]],
+            "directions": [[0.5, 0.0, 0.866], [0.0, 0.5, 0.866], [-0.5, 0.0, 0.866]],
             "ring": {"radius_mm": 60.0, "enabled": [True, False, True, True]},
         },
-        "part": {"name": "pyramid", "true": {"height_mm": 5.5}},
-        "notes": [{"who": "test", "value": 1}],
+        "part": {"name": "pyramid", "height_mm": 5.5},
+        "notes": [{"who": "test", "value": 1, "true": {"height_mm": 5.5}}],
     }
 
 
@@ -678,7 +678,7 @@ def test_read_scan_index_gap_and_roles(tmp_path):
         read_scan(folder)
     folder = write_scan(_scan(), tmp_path / "v")
     _edit_toml(folder, "index = 2\n", "")
-    with pytest.raises(InputError, match=r"entry 2: `index` is missing"):
+    with pytest.raises(InputError, match=r"`images\[2\].index` is required but missing"):
         read_scan(folder)
 
 

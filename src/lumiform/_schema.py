@@ -108,15 +108,25 @@ def toml_line(text: str, path: tuple[str | int, ...]) -> int | None:
             parts = tuple(p.strip().strip("\"'") for p in key.group(1).split("."))
             if (*table, *parts) == tuple(path):
                 return number
-    for cut in range(len(path) - 1, 0, -1):
+    for cut in range(len(path), 0, -1):
         if path[:cut] in header_line:
             return header_line[path[:cut]]
     return None
 
 
+# Where pydantic names the member of a union (``constrained-int``, ``list[int]``) in the
+# location; not a key of the file.
+_TYPE_TAG = re.compile(
+    r"^(constrained-|function-|lax-|strict-|json-|list\[|tuple\[|dict\[|union\[|literal\[)"
+    r"|^(int|float|str|bool|none|list|dict|tuple)$"
+)
+
+
 def _dotted(loc: tuple[str | int, ...]) -> str:
     out = ""
     for part in loc:
+        if isinstance(part, str) and _TYPE_TAG.match(part):
+            continue
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
 
@@ -204,23 +214,31 @@ def validate_file(
     except ValidationError as err:
         errors = err.errors(include_url=False)
         first = errors[0]
-        loc = (*prefix, *first.get("loc", ()))
+        loc = tuple(
+            p
+            for p in (*prefix, *first.get("loc", ()))
+            if not (isinstance(p, str) and _TYPE_TAG.match(p))
+        )
         key = _dotted(loc)
         line = toml_line(text, loc) if text is not None and loc else None
         where = f"{source}, line {line}" if line else source
-        named = key and first.get("type") != "value_error"  # a validator's text names its keys
         what = _sentence(first)
-        message = f"{where}: `{key}` {what}" if named else f"{where}: {what}"
+        if first.get("type") == "value_error":  # a validator's text names its keys itself
+            message = f"{where}: in `{key}`: {what}" if key else f"{where}: {what}"
+        else:
+            message = f"{where}: `{key}` {what}"
         found = first.get("input")
         if first.get("type") != "missing" and not isinstance(found, Mapping):
             shown = repr(found)
             message += f"; got {shown if len(shown) <= 80 else shown[:77] + '...'}"
-        message += "."
+        if not message.endswith((".", "?")):
+            message += "."
         advice = (fixes or {}).get(key) or fix
         if advice:
             message += f" {advice[0].upper()}{advice[1:]}."
-        if len(errors) > 1:
-            others = ", ".join(f"`{_dotted((*prefix, *e.get('loc', ())))}`" for e in errors[1:4])
-            more = "" if len(errors) <= 4 else f" and {len(errors) - 4} more"
-            message += f" Also wrong: {others}{more}."
+        rest = list(dict.fromkeys(_dotted((*prefix, *e.get("loc", ()))) for e in errors[1:]))
+        rest = [k for k in rest if k != key]
+        if rest:
+            more = "" if len(rest) <= 3 else f" and {len(rest) - 3} more"
+            message += f" Also wrong: {', '.join(f'`{k}`' for k in rest[:3])}{more}."
         raise InputError(message) from None

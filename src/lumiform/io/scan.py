@@ -53,6 +53,7 @@ from lumiform.io._atomic import (
     temporary_leftovers,
 )
 from lumiform.io.images import _decode, _read_bytes, write_image
+from lumiform.io.scan_model import validate_scan_document
 from lumiform.types import Scan
 
 __all__ = ["SCAN_FORMAT", "SCAN_FORMAT_VERSION", "SCAN_TOML", "read_scan", "write_scan"]
@@ -68,7 +69,6 @@ SCAN_TOML = "scan.toml"
 
 _RESERVED = ("format", "format_version", "images")
 _ROLE = re.compile(r"^[a-z][a-z0-9_]*$")
-_DTYPES = ("uint8", "uint16")
 
 # An array that tomli-w wrote one item per line, holding only numbers or booleans.
 # tomli-w never writes a raw newline inside a string, so "[" + newline opens an array.
@@ -243,18 +243,6 @@ def _bad_toml(toml_path: Path, what: str) -> InputError:
     )
 
 
-def _field(entry: Mapping[str, Any], key: str, kind: type, number: int, toml_path: Path) -> Any:
-    value = entry.get(key)
-    ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
-    if not ok:
-        got = "is missing" if value is None else f"is {value!r}"
-        raise _bad_toml(
-            toml_path,
-            f"is invalid: [[images]] entry {number}: `{key}` {got}, expected a {kind.__name__}",
-        )
-    return value
-
-
 def _load_toml(folder: Path) -> dict[str, Any]:
     toml_path = folder / SCAN_TOML
     if not toml_path.is_file():
@@ -264,7 +252,8 @@ def _load_toml(folder: Path) -> dict[str, Any]:
         )
     data = _read_bytes(toml_path, SCAN_TOML)
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
+        doc = tomllib.loads(text)
     except UnicodeDecodeError as err:
         raise _bad_toml(toml_path, f"is not UTF-8 text (byte {err.start})") from err
     except tomllib.TOMLDecodeError as err:
@@ -287,6 +276,7 @@ def _load_toml(folder: Path) -> dict[str, Any]:
                 else "Repair the file or write the scan again."
             )
         )
+    validate_scan_document(doc, source=str(toml_path), text=text)  # every key, typed
     return doc
 
 
@@ -298,38 +288,12 @@ def _check_entries(doc: Mapping[str, Any], folder: Path) -> dict[str, list[dict[
         raise _bad_toml(toml_path, "lists no images (the [[images]] tables are missing)")
     by_role: dict[str, list[dict[str, Any]]] = {}
     files: set[str] = set()
-    for number, entry in enumerate(entries):
-        if not isinstance(entry, dict):
-            raise _bad_toml(toml_path, f"is invalid: [[images]] entry {number} is not a table")
-        file = _field(entry, "file", str, number, toml_path)
-        role = _field(entry, "role", str, number, toml_path)
-        _field(entry, "index", int, number, toml_path)
-        sha = _field(entry, "sha256", str, number, toml_path)
-        shape = _field(entry, "shape", list, number, toml_path)
-        dtype = _field(entry, "dtype", str, number, toml_path)
-        if file in ("", ".", "..") or "/" in file or "\\" in file:
-            raise _bad_toml(
-                toml_path, f"is invalid: image file {file!r} must be a plain name in the folder"
-            )
+    for entry in entries:  # each entry's keys and types were validated (io.scan_model)
+        file = entry["file"]
         if file in files:
             raise _bad_toml(toml_path, f"is invalid: image file {file!r} is listed twice")
         files.add(file)
-        if dtype not in _DTYPES or not re.fullmatch(r"[0-9a-f]{64}", sha):
-            raise _bad_toml(
-                toml_path,
-                f"is invalid: image {file!r} has dtype {dtype!r} (expected one of {_DTYPES}) "
-                f"or a malformed sha256 {sha!r}",
-            )
-        if not (
-            len(shape) in (2, 3)
-            and all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in shape)
-            and (len(shape) == 2 or shape[2] == 3)
-        ):
-            raise _bad_toml(
-                toml_path,
-                f"is invalid: image {file!r} has shape {shape!r}, expected [H, W] or [H, W, 3]",
-            )
-        by_role.setdefault(role, []).append(entry)
+        by_role.setdefault(entry["role"], []).append(entry)
     for role, group in by_role.items():
         group.sort(key=lambda e: e["index"])
         indexes = [e["index"] for e in group]

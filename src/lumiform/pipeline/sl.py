@@ -105,7 +105,8 @@ def patterns_from_meta(meta: Mapping[str, Any]) -> PatternSet:
     roles = meta.get("roles")
     if roles is not None and list(roles) != list(ps.roles):
         raise InputError(
-            f"the recorded pattern roles ({len(roles)} frames: {list(roles)[:3]} …) do not match "
+            f"the recorded pattern roles `structured.roles` ({len(roles)} frames: "
+            f"{list(roles)[:3]} …) do not match "
             f"the {scheme!r} set rebuilt from its parameters ({ps.n_patterns} frames: "
             f"{list(ps.roles)[:3]} …): the metadata was edited or comes from another version."
         )
