@@ -167,7 +167,7 @@ def _cases(kind: str, doc: dict) -> list[tuple[str, Any]]:
 
 #: Tables a capture fills with what its devices report: unknown keys are kept there, but
 #: a near-miss of a key lumiform reads (a typo) is refused.
-OPEN_TABLES = {"camera", "lights"}
+OPEN_TABLES = {"camera", "lights", "simulation", "scene", "truth"}
 
 
 def _assert_refused(capsys, args: list[str], out: Path, named: str) -> None:

@@ -259,7 +259,9 @@ def test_result_json_reader(result_doc, tmp_path, data):
     except InputError as err:
         _one_line(err, str(target))
         return
-    assert action != "extra", f"unknown key accepted at {path}"
+    # `measurements` maps names to values: a new name is a measurement kept from before a
+    # rejudge, not an unknown key
+    assert action != "extra" or path[:1] == ("measurements",), f"unknown key accepted at {path}"
     assert back.verdict in ("PASS", "FAIL")
     assert back.passed == all(j.passed for j in back.judgements)
     write_result(tmp_path / "again.json", back)  # what was accepted can be written back

@@ -247,6 +247,16 @@ class _ResultFile(FileModel):
 
     @model_validator(mode="after")
     def _verdict_of_the_judgements(self) -> _ResultFile:
+        unmeasured = [
+            j.name
+            for j in self.judgements
+            if j.kind == "measurement" and j.name not in self.measurements
+        ]
+        if unmeasured:
+            raise ValueError(
+                f"judgement {unmeasured[0]!r} has no value in `measurements` "
+                "(a measurement judged but not recorded)"
+            )
         failed = [j.name for j in self.judgements if not j.passed]
         if (self.verdict == "PASS") != (not failed):
             raise ValueError(

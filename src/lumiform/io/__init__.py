@@ -53,7 +53,7 @@ from lumiform.io.previews import (
     write_normals_preview,
 )
 from lumiform.io.profiles import read_profile_csv, write_profile_csv
-from lumiform.io.scan import read_scan, write_scan
+from lumiform.io.scan import read_scan, source_digest, write_scan
 
 __all__ = [
     "PLY_KINDS",
@@ -77,6 +77,7 @@ __all__ = [
     "read_images",
     "read_profile_csv",
     "read_scan",
+    "source_digest",
     "write_calibration_residual_plot",
     "write_camera_calibration",
     "write_gray_preview",

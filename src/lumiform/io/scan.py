@@ -421,3 +421,41 @@ def read_scan(folder: str | os.PathLike[str]) -> Scan:
     }
     meta = {key: value for key, value in doc.items() if key not in _RESERVED}
     return Scan(frames, meta, path=path)
+
+
+def source_digest(source: str | os.PathLike[str], /) -> str:
+    """The identity of an inspected input: ``"sha256:…"`` of what it holds, not of its path.
+
+    For a scan folder, the digest of its ``scan.toml`` (which records every
+    image's SHA-256, checked when the scan is read); for a height-map file, the
+    digest of its bytes. The same scan inspected twice — under another name,
+    from a copied folder, by a rerun of a killed batch — has the same digest;
+    a new capture of the same part has another (its images differ).
+
+    Raises
+    ------
+    InputError
+        The input cannot be read.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, shutil
+    >>> import numpy as np
+    >>> from lumiform.types import Scan
+    >>> scan = Scan({"part": np.ones((3, 4, 4), dtype=np.uint8)}, {"camera": {"bit_depth": 8}})
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     a = write_scan(scan, pathlib.Path(d) / "a")
+    ...     b = shutil.copytree(a, pathlib.Path(d) / "b")
+    ...     source_digest(a) == source_digest(b)
+    True
+    """
+    path = Path(source)
+    target = path / SCAN_TOML if path.is_dir() else path
+    digest = hashlib.sha256()
+    try:
+        with target.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+    except OSError as err:
+        raise InputError(f"cannot read {target}: {err.strerror}.") from None
+    return f"sha256:{digest.hexdigest()}"

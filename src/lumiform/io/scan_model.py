@@ -11,7 +11,8 @@ of the file's key.
 
 Unknown keys are refused in every table lumiform defines (``[part]``,
 ``[targets]``, ``[structured]``, …). The tables a capture fills with what its
-devices report (``[camera]``, ``[lights]``, ``[acquisition]``, a projector's
+devices or its simulated scene report (``[camera]``, ``[lights]``,
+``[acquisition]``, ``[simulation]``, ``[scene]``, ``[truth]``, a projector's
 description, and new top-level tables) may hold keys lumiform does not read:
 those are kept, unless one is a near-miss of a key lumiform reads
 (``pixel_size_mn`` beside ``pixel_size_mm``, a typo that would otherwise be
@@ -69,12 +70,39 @@ class _Open(FileModel):
             for key in data:
                 if key in known or not isinstance(key, str):
                     continue
-                close = difflib.get_close_matches(key, sorted(known), n=1, cutoff=0.85)
+                close = _near_miss(key, known)
                 if close:
                     raise ValueError(
-                        f"`{key}` is not a key lumiform reads; did you mean `{close[0]}`?"
+                        f"`{key}` is not a key lumiform reads; did you mean `{close}`?"
                     )
         return data
+
+
+def _one_edit(a: str, b: str) -> bool:
+    """Whether `a` becomes `b` by one inserted, deleted, replaced or swapped character."""
+    if abs(len(a) - len(b)) > 1 or a == b:
+        return False
+    if len(a) == len(b):
+        diff = [i for i, (x, y) in enumerate(zip(a, b, strict=True)) if x != y]
+        return len(diff) == 1 or (
+            len(diff) == 2 and diff[1] == diff[0] + 1 and a[diff[0]] == b[diff[1]]
+        )
+    short, long = sorted((a, b), key=len)
+    return any(long[:i] + long[i + 1 :] == short for i in range(len(long)))
+
+
+def _near_miss(key: str, known: set[str]) -> str | None:
+    """The key lumiform reads that `key` looks like a typo of (one edit, or 85 % alike).
+
+    One edit counts for keys with a unit or a qualifier (``L_mz`` for ``L_mm``)
+    and for long ones, not for short words (``path`` beside ``part`` is a key of
+    its own).
+    """
+    for name in sorted(known):
+        if ("_" in name or len(name) >= 6) and _one_edit(key.lower(), name.lower()):
+            return name
+    close = difflib.get_close_matches(key, sorted(known), n=1, cutoff=0.85)
+    return close[0] if close else None
 
 
 class CameraTable(_Open):
@@ -208,7 +236,7 @@ class StructuredTable(FileModel):
         return self
 
 
-class SimulationTable(FileModel):
+class SimulationTable(_Open):
     """``[simulation]``: how a simulated scan was made."""
 
     seed: NonNegativeWhole | None = None
@@ -216,7 +244,7 @@ class SimulationTable(FileModel):
     shadows: Flag | None = None
 
 
-class SceneTable(FileModel):
+class SceneTable(_Open):
     """``[scene]``: a simulated structured-light scene (mm)."""
 
     name: Str | None = None
@@ -224,7 +252,7 @@ class SceneTable(FileModel):
     radius_mm: Positive | None = None
 
 
-class TruthTable(FileModel):
+class TruthTable(_Open):
     """``[truth]``: the simulator's own geometry (for comparison only)."""
 
     L_mm: Positive | None = None
