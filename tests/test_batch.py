@@ -242,8 +242,11 @@ def test_cli_exit_codes_and_store(parts, broken, tmp_path, capsys):
     report = json.loads(captured.out)
     assert (report["pass"], report["fail"], report["error"]) == (2, 2, 1)
     assert "p04.tiff" in captured.err  # the error shows as it happens
+    # the same four parts (copies) under the same recipe: reported from the store, not
+    # recorded twice (issue 16)
+    assert [i["recorded_before"] for i in report["items"]] == [True] * 4 + [False]
     with open_store(db) as store:
-        assert store.count() == 8
+        assert store.count() == 4
     # bad input: exit 2, and nothing recorded or created
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\nunknown_key = 1\n")
@@ -254,7 +257,7 @@ def test_cli_exit_codes_and_store(parts, broken, tmp_path, capsys):
     assert "contradict" in " ".join(capsys.readouterr().err.split())
     assert main(["inspect-batch", str(tmp_path / "nope"), *args]) == 2
     with open_store(db) as store:
-        assert store.count() == 8
+        assert store.count() == 4
 
 
 @pytest.mark.slow
@@ -292,9 +295,10 @@ def test_dask_cluster_runs_the_same_work(parts, broken, tmp_path, monkeypatch):
             _same(item, truth[item.part_id])
         assert report.items[4].status == "ERROR" and report.exit_code == 2
         args = ["inspect-batch", str(broken), "--recipe", str(broken / "recipe.toml")]
-        assert main([*args, "--scheduler", address, "--store", str(db)]) == 2
+        assert main([*args, "--scheduler", address, "--store", str(db), "--again"]) == 2
     with open_store(db) as store:
         assert store.count() == 8 and store.count(verdict="FAIL") == 4
+        assert sum(r.repeat_of is not None for r in store.query()) == 4  # marked
     monkeypatch.setattr(batch_mod, "SCHEDULER_TIMEOUT_S", 0.5)
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
         run_batch(broken, broken / "recipe.toml", scheduler="tcp://127.0.0.1:9")

@@ -297,3 +297,66 @@ def test_an_internal_error_is_exit_3_with_a_log_not_a_fail(tmp_path, capsys, mon
     assert line.startswith("internal error: ZeroDivisionError: float division by zero")
     (log,) = (tmp_path / "logs").iterdir()
     assert str(log) in line and "Traceback" in log.read_text() and "inspect" in log.read_text()
+
+
+# ---------------------------------------------------------------------- re-inspections
+
+REINSPECT_RECIPE = 'name = "top"\n[[measurement]]\nname = "top"\ntool = "height"\nmax = 1.5\n'
+
+
+def _parts(folder: Path) -> Path:
+    """Three height maps (tops 1.0, 1.2, 2.0 mm: two PASS, one FAIL) and a recipe."""
+    folder.mkdir()
+    for k, top in enumerate((1.0, 1.2, 2.0)):
+        z = np.zeros((24, 24))
+        z[6:18, 6:18] = top
+        lio.write_heightmap_tiff(folder / f"p{k}.tiff", HeightMap(z, (0.5, 0.5)))
+    (folder / "recipe.toml").write_text(REINSPECT_RECIPE)
+    return folder
+
+
+def _summary(capsys, db: Path, *extra: str) -> dict:
+    assert main(["results", "summary", "--store", str(db), "--json", *extra]) == 0
+    (group,) = json.loads(capsys.readouterr().out)
+    return group
+
+
+def test_reinspection_is_marked_and_counted_once(tmp_path, capsys):
+    """Rerunning the same scans recorded them again and yield counted them twice (issue 16).
+
+    Truth: three parts, two PASS (top <= 1.5 mm) — yield 66.7 % however often
+    they are inspected; a copy of a part under another name is the same scan.
+    """
+    line = _parts(tmp_path / "line")
+    db = tmp_path / "r.db"
+    batch = ["inspect-batch", str(line), "--recipe", str(line / "recipe.toml")]
+    batch += ["--store", str(db), "--workers", "1", "--json"]
+    assert main(batch) == 1
+    first = json.loads(capsys.readouterr().out)
+    assert [i["recorded_before"] for i in first["items"]] == [False] * 3
+
+    assert main(batch) == 1  # run again: nothing inspected again, the stored verdicts
+    again = json.loads(capsys.readouterr().out)
+    assert [i["recorded_before"] for i in again["items"]] == [True] * 3
+    assert [i["status"] for i in again["items"]] == ["PASS", "PASS", "FAIL"]
+    assert [i["row_id"] for i in again["items"]] == [i["row_id"] for i in first["items"]]
+
+    assert main([*batch, "--again"]) == 1  # asked for: inspected and marked
+    forced = json.loads(capsys.readouterr().out)
+    assert [i["repeat_of"] for i in forced["items"]] == [i["row_id"] for i in first["items"]]
+
+    shutil.copy(line / "p1.tiff", tmp_path / "renamed.tiff")
+    args = ["inspect", str(tmp_path / "renamed.tiff"), "--recipe", str(line / "recipe.toml")]
+    assert main([*args, "--store", str(db)]) == 0
+    note = " ".join(capsys.readouterr().err.split())
+    assert f"inspection {first['items'][1]['row_id']}" in note and "counts it once" in note
+
+    once = _summary(capsys, db)
+    assert (once["n"], once["n_pass"], once["reinspections_not_counted"]) == (3, 2, 4)
+    assert once["yield_pct"] == pytest.approx(200 / 3)
+    every = _summary(capsys, db, "--all-inspections")
+    assert (every["n"], every["n_pass"], every["reinspections_not_counted"]) == (7, 5, 0)
+
+    assert main(["results", "list", "--store", str(db), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["repeat_of"] is None for r in rows] == [True] * 3 + [False] * 4

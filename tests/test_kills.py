@@ -81,7 +81,7 @@ def line(tmp_path) -> Path:
     folder = tmp_path / "line"
     lio.write_heightmap_tiff(folder / "golden.tiff", HeightMap(_flat(), PX))
     for k in range(8):
-        z = _flat() + (_bump(k) if k % 2 else 0.0)
+        z = _flat() + (_bump(k) if k % 2 else 0.0) + 1e-3 * k  # every part its own scan
         lio.write_heightmap_tiff(folder / f"p{k}.tiff", HeightMap(z, PX))
     (folder / "recipe.toml").write_text(RECIPE)
     return folder
@@ -272,8 +272,8 @@ import lumiform.pipeline.batch as batch
 from lumiform.cli import main
 
 real = batch._record
-def record(item, store, out_dir):
-    done = real(item, store, out_dir)
+def record(*args):
+    done = real(*args)
     if done.row_id is not None:  # the first part is recorded: the batch dies here
         os.kill(os.getpid(), signal.SIGKILL)
     return done
@@ -282,9 +282,17 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+_RESUME = """
+import sys
+from lumiform.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.slow
-def test_killed_batch_leaves_no_worker_running(line, tmp_path):
-    """`inspect-batch` workers outlived a killed parent and kept writing reports (issue 16)."""
+def test_killed_batch_leaves_no_worker_running_and_resumes(line, tmp_path):
+    """`inspect-batch` workers outlived a killed parent and kept writing reports, and the
+    batch run again recorded the same parts twice (issue 16): neither any more."""
     mark = f"lumiform-kill-test-{uuid.uuid4().hex}"
     db, pages = tmp_path / "b.db", tmp_path / "pages"
     args = ["inspect-batch", str(line), "--recipe", str(line / "recipe.toml")]
@@ -300,3 +308,20 @@ def test_killed_batch_leaves_no_worker_running(line, tmp_path):
     assert sorted(p.name for p in pages.glob("*.html")) == written  # nobody writes on
     with open_store(db, readonly=True) as store:
         assert store.count() == 1
+        (first,) = store.query()
+
+    # run again: the batch resumes, every part recorded once (issue 16: twice before)
+    resumed = _child(_RESUME, *args, "--json")
+    assert resumed.returncode == 1, resumed.stderr  # odd parts FAIL
+    report = json.loads(resumed.stdout)
+    before = [i for i in report["items"] if i["recorded_before"]]
+    assert [(i["part_id"], i["row_id"]) for i in before] == [(first.part_id, first.id)]
+    with open_store(db, readonly=True) as store:
+        rows = store.query()
+    assert sorted(r.part_id for r in rows) == [f"p{k}.tiff" for k in range(8)]
+    assert all(r.repeat_of is None for r in rows)
+    assert {r.part_id: r.verdict for r in rows} == {
+        f"p{k}.tiff": "FAIL" if k % 2 else "PASS" for k in range(8)
+    }
+    assert sorted(p.name for p in pages.glob("*.html")) == [f"p{k}.tiff.html" for k in range(8)]
+    assert [p.name for p in pages.iterdir() if ".tmp" in p.name] == []  # the kill's, removed

@@ -297,6 +297,63 @@ def test_store_roundtrip_and_queries(store_url, results):
         store.count()
 
 
+def test_reinspections_are_marked(store_url, results):
+    """The same input under the same recipe version is a re-inspection of its first row
+    (issue 16); another recipe version or another input is a first inspection."""
+    _recipe, good, bad = results
+    a, b = "sha256:" + "a" * 64, "sha256:" + "b" * 64
+    with open_store(store_url) as store:
+        first = store.add(good, part_id="A", source_digest=a)
+        other = store.add(bad, part_id="B", source_digest=b)
+        plain = store.add(good, part_id="A")  # no digest: never a re-inspection
+        # two re-inspections in one transaction see the first row and each other's input
+        again = store.add_many([(good, {"source_digest": a}), (bad, {"source_digest": b})])
+        renamed = store.add(good, part_id="A-copy", source_digest=a)
+        rejudged = store.rejudge(parse_recipe(RECIPE.replace("pyramid-20", "v2")), record=True)
+        with pytest.raises(InputError, match="source_digest"):
+            store.add(good, source_digest="abc")
+    with open_store(store_url, readonly=True) as store:
+        repeat_of = {r.id: r.repeat_of for r in store.query()}
+        assert [repeat_of[i] for i in (first, other, plain, *again, renamed)] == [
+            None, None, None, first, other, first,
+        ]  # fmt: skip
+        new_rows = [r for r in store.query() if r.recipe_name == "v2"]
+        assert len(new_rows) == len(rejudged) == 6
+        # under the new recipe version: the first rejudged row of each input is a first one
+        assert [r.repeat_of is None for r in new_rows] == [True, True, True, False, False, False]
+        assert [r.id for r in store.query(source_digest=a)] == [first, again[0], renamed] + [
+            r.id for r in new_rows if r.source_digest == a
+        ]
+        assert store.count(source_digest=b, recipe_hash=bad.recipe_hash) == 2
+        assert store.get(renamed).to_dict()["repeat_of"] == first
+
+
+def test_schema_1_store_is_migrated(tmp_path, results):
+    """A store written before re-inspections were recorded: read as it is, migrated on write."""
+    _recipe, good, _bad = results
+    db = tmp_path / "old.db"
+    conn = sqlite3.connect(db, isolation_level=None)
+    conn.executescript(store_mod._SCHEMA)  # schema 1: the table as lumiform 0.1 made it
+    row = store_mod._row(good, {"part_id": "old"})[:8]
+    conn.execute(
+        "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, verdict, result, "
+        "scan_path, report_path) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+        row,
+    )
+    conn.close()
+    with open_store(db, readonly=True) as store:  # read-only: not migrated, read as it is
+        (old,) = store.query()
+        assert (old.part_id, old.source_digest, old.repeat_of) == ("old", None, None)
+        assert store.query(source_digest="sha256:" + "a" * 64) == []
+    assert sqlite3.connect(db).execute("PRAGMA user_version").fetchone()[0] == 1
+    with open_store(db) as store:  # opened for writing: migrated in one transaction
+        new = store.add(good, part_id="new", source_digest="sha256:" + "a" * 64)
+        assert [r.part_id for r in store.query()] == ["old", "new"]
+        assert store.get(new).source_digest == "sha256:" + "a" * 64
+    version = sqlite3.connect(db).execute("PRAGMA user_version").fetchone()[0]
+    assert version == store_mod.SCHEMA_VERSION
+
+
 def test_exception_during_insert_leaves_no_row(store_url, results, monkeypatch):
     _recipe, good, bad = results
     store = open_store(store_url)

@@ -50,11 +50,13 @@ def inspect_part(
     Every inspection is recorded in the results store unless ``--no-store``.
     The outputs and the store are checked before the inspection starts; if the
     store then refuses the record, the message says which files were written.
+    Inspecting a scan the store already holds under the same recipe version is
+    recorded as a re-inspection, which ``results summary`` counts once.
     """
     import contextlib
 
     from lumiform import store as lstore
-    from lumiform.io import check_output_file
+    from lumiform.io import check_output_file, source_digest
     from lumiform.pipeline import inspect_source
     from lumiform.report.write import write_report
 
@@ -80,14 +82,17 @@ def inspect_part(
         if out is not None:
             lstore.write_result(out, result)
             written.append(f"the result {out}")
+        repeat_of = None
         if db is not None:
             try:
-                db.add(
+                row_id = db.add(
                     result,
                     part_id=source.name,
                     scan_path=str(source.resolve()),
                     report_path=report and str(report.resolve()),
+                    source_digest=source_digest(source),
                 )
+                repeat_of = db.get(row_id).repeat_of
             except InputError as err:
                 files = " and ".join(written) if written else "nothing else"
                 raise InputError(
@@ -99,6 +104,13 @@ def inspect_part(
     else:
         colour = "green" if result.verdict == "PASS" else "red"
         out_console.print(f"[bold {colour}]{result.verdict}[/] — recipe {rec.content_hash[:19]}")
+    if repeat_of is not None:
+        err_console.print(
+            f"re-inspection: the store holds this scan under this recipe version as inspection "
+            f"{repeat_of}; `lumiform results summary` counts it once "
+            "(--all-inspections counts every one)",
+            highlight=False,
+        )
     raise typer.Exit(result.exit_code)
 
 
@@ -129,10 +141,20 @@ def inspect_batch(
     as_json: Annotated[bool, typer.Option("--json", help="Print the batch report as JSON.")] = (
         False
     ),
+    again: Annotated[
+        bool,
+        typer.Option(
+            "--again",
+            help="Also inspect the inputs the store already holds under this recipe version "
+            "(recorded as re-inspections, counted once by `results summary`).",
+        ),
+    ] = False,
 ) -> None:
     """Inspect every scan and height map in FOLDER in parallel.
 
-    Exit 0 when all PASS, 1 when any FAIL, 2 when any item had an error.
+    Exit 0 when all PASS, 1 when any FAIL, 2 when any item had an error, 3 for
+    a bug. Inputs the store already holds under this recipe version are not
+    inspected again (a killed batch run again resumes) unless ``--again``.
     """
     import contextlib
 
@@ -172,6 +194,7 @@ def inspect_batch(
             out_dir=out,
             report_dir=report,
             progress=step,
+            again=again,
         )
         where = None if db is None else db.location
     if as_json:
@@ -184,10 +207,15 @@ def inspect_batch(
     for item in batch.items:
         colour = {"PASS": "green", "FAIL": "red"}.get(item.status, "yellow")
         reason = item.error or "; ".join(item.result.reasons if item.result else [])
+        if item.recorded_before:
+            reason = f"recorded before (inspection {item.row_id}) {reason}".strip()
         view.add_row(item.part_id, f"[{colour}]{item.status}[/]", reason)
     out_console.print(view)
     counts = ", ".join(f"{batch.count(s)} {s}" for s in ("PASS", "FAIL", "ERROR"))
+    before = sum(item.recorded_before for item in batch.items)
     stored = "" if where is None else f"; recorded in {where}"
+    if before:
+        stored += f" ({before} recorded before, not inspected again: --again inspects them)"
     pages = "" if report is None else f"; reports in {report}"
     out_console.print(f"{counts} in {batch.elapsed_s:.1f} s ({batch.workers}){stored}{pages}")
     raise typer.Exit(batch.exit_code)

@@ -41,6 +41,24 @@ def _filters(verdict, part, recipe_hash, since, until) -> dict:
     }
 
 
+def _first_inspections(rows: list) -> list:
+    """`rows` with each scan counted once per recipe version: its first selected inspection.
+
+    Rows without a :func:`~lumiform.io.source_digest` (stored before lumiform
+    recorded one) all count.
+    """
+    seen: set[tuple[str, str]] = set()
+    out = []
+    for r in rows:
+        if r.source_digest is not None:
+            key = (r.source_digest, r.recipe_hash)
+            if key in seen:
+                continue
+            seen.add(key)
+        out.append(r)
+    return out
+
+
 def _num(value: float | None, digits: int = 4) -> str:
     return "—" if value is None else f"{value:.{digits}g}"
 
@@ -56,12 +74,17 @@ def results_list(
     limit: Annotated[int | None, typer.Option(help="At most this many rows.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the rows as JSON.")] = False,
 ) -> None:
-    """List stored inspections, oldest first: id, part, time, recipe hash, verdict."""
+    """List stored inspections, oldest first: id, part, time, recipe hash, verdict.
+
+    A re-inspection (the same scan under the same recipe version) names the
+    inspection it repeats.
+    """
     with _open_results(store) as db:
         rows = db.query(**_filters(verdict, part, recipe_hash, since, until), limit=limit)
         where = db.location
     if as_json:
-        keys = ("id", "part_id", "time", "recipe_name", "recipe_hash", "verdict", "scan_path")
+        keys: tuple[str, ...] = ("id", "part_id", "time", "recipe_name", "recipe_hash")
+        keys += ("verdict", "scan_path", "repeat_of")
         out_console.print_json(json.dumps([{k: getattr(r, k) for k in keys} for r in rows]))
         return
     view = Table(title=f"Inspections — {where}")
@@ -70,11 +93,18 @@ def results_list(
     view.add_column("Time (UTC)")
     view.add_column("Recipe hash")
     view.add_column("Verdict")
+    repeats = sum(r.repeat_of is not None for r in rows)
+    if repeats:
+        view.add_column("Repeat of", justify="right")
     for r in rows:
         colour = "green" if r.verdict == "PASS" else "red"
-        view.add_row(str(r.id), r.part_id, r.time, r.recipe_hash[:19], f"[{colour}]{r.verdict}[/]")
+        cells = [str(r.id), r.part_id, r.time, r.recipe_hash[:19], f"[{colour}]{r.verdict}[/]"]
+        if repeats:
+            cells.append("" if r.repeat_of is None else str(r.repeat_of))
+        view.add_row(*cells)
     out_console.print(view)
-    out_console.print(f"{len(rows)} inspection(s)")
+    note = f" ({repeats} re-inspection(s) of a scan already inspected)" if repeats else ""
+    out_console.print(f"{len(rows)} inspection(s){note}")
 
 
 @results_app.command("show")
@@ -123,10 +153,20 @@ def results_summary(
     since: SinceOption = None,
     until: UntilOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    all_inspections: Annotated[
+        bool,
+        typer.Option(
+            "--all-inspections",
+            help="Count every re-inspection of a scan too (by default a scan inspected "
+            "again under the same recipe version counts once, by its first inspection).",
+        ),
+    ] = False,
 ) -> None:
     """Yield and, per measurement, n, mean, σ, yield, Cp and Cpk against the tolerances.
 
-    Without --recipe, one summary per recipe hash (limits as stored).
+    Without --recipe, one summary per recipe hash (limits as stored). A scan
+    inspected more than once under the same recipe version counts once (its
+    first inspection) unless --all-inspections.
     """
     import dataclasses
 
@@ -136,6 +176,15 @@ def results_summary(
     rec = None if recipe is None else read_recipe(recipe)
     with _open_results(store) as db:
         rows = db.query(**_filters(verdict, part, recipe_hash, since, until))
+    repeats = sum(r.repeat_of is not None for r in rows)
+    left_out: dict[str, int] = {}
+    if not all_inspections:
+        counted = _first_inspections(rows)
+        for r in rows:
+            if r not in counted:
+                key = "" if rec is not None else r.recipe_hash
+                left_out[key] = left_out.get(key, 0) + 1
+        rows = counted
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
         key = ("", "") if rec is not None else (r.recipe_hash, r.recipe_name)
@@ -147,7 +196,13 @@ def results_summary(
         report.append((label, summary))
     if as_json:
         payload = [
-            {"recipe_name": n, "recipe_hash": h, **dataclasses.asdict(s)} for (n, h), s in report
+            {
+                "recipe_name": n,
+                "recipe_hash": h,
+                **dataclasses.asdict(s),
+                "reinspections_not_counted": left_out.get("" if rec is not None else h, 0),
+            }
+            for (n, h), s in report
         ]
         out_console.print_json(json.dumps(payload, allow_nan=False))
         return
@@ -172,3 +227,10 @@ def results_summary(
             )
         out_console.print(view)
         out_console.print(f"overall yield: {s.yield_pct:.1f} % ({s.n_pass} of {s.n} PASS)")
+    if all_inspections and repeats:
+        out_console.print(f"{repeats} re-inspection(s) of a scan already inspected: counted")
+    elif left_out:
+        out_console.print(
+            f"{sum(left_out.values())} re-inspection(s) of a scan already inspected: not "
+            "counted (--all-inspections counts them)"
+        )

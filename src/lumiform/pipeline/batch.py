@@ -8,6 +8,13 @@ they finish) and the output folder. An item that fails (an unreadable file, a
 scan that does not reconstruct, a bug) is reported with its error and does not
 stop the others.
 
+A batch is resumable: an input already recorded in the store under the same
+recipe version (the same :func:`lumiform.io.source_digest` and recipe hash,
+whatever its file name) is not inspected again — its stored verdict is
+reported — so a batch killed half-way and run again records each part once.
+``again=True`` inspects those too; the store marks the new rows as
+re-inspections (``repeat_of``), which ``lumiform results summary`` counts once.
+
 Each item runs :func:`lumiform.pipeline.inspect_source`, as ``lumiform
 inspect`` does; :mod:`lumiform.inspect` itself stays pure judgement and reads
 no files.
@@ -53,7 +60,7 @@ from lumiform.inspect import (
 )
 from lumiform.io._atomic import atomic_write_bytes, is_temporary_name
 from lumiform.io.formats import HEIGHTMAP_SUFFIXES
-from lumiform.io.scan import SCAN_TOML
+from lumiform.io.scan import SCAN_TOML, source_digest
 from lumiform.pipeline.inspection import inspect_source
 from lumiform.store.files import read_recipe, result_json
 from lumiform.store.sql import Store
@@ -102,6 +109,11 @@ class BatchItem:
     internal : bool
         The error is lumiform's, not the input's: a bug, a worker that died or
         a result that could not come back (the batch then exits 3).
+    recorded_before : bool
+        Not inspected: the store already held this input under this recipe
+        version (row :attr:`row_id`; its verdict and reasons are the stored ones).
+    repeat_of : int or None
+        Inspected again (``again=True``): the row of its first inspection.
     """
 
     source: str
@@ -115,6 +127,8 @@ class BatchItem:
     json_path: str | None = None
     report_path: str | None = None
     internal: bool = False
+    recorded_before: bool = False
+    repeat_of: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Everything but the result itself (``verdict`` and reasons instead)."""
@@ -129,6 +143,8 @@ class BatchItem:
             "json_path": self.json_path,
             "report_path": self.report_path,
             "internal": self.internal,
+            "recorded_before": self.recorded_before,
+            "repeat_of": self.repeat_of,
         }
 
 
@@ -412,8 +428,14 @@ def _dask(
 # ---------------------------------------------------------------------- the batch
 
 
-def _record(item: BatchItem, store: Store | None, out_dir: Path | None) -> BatchItem:
-    """Store the item's result and write its JSON; a failure here makes it an ERROR."""
+def _record(
+    item: BatchItem, store: Store | None, out_dir: Path | None, digest: str | None = None
+) -> BatchItem:
+    """Store the item's result and write its JSON; a failure here makes it an ERROR.
+
+    An item recorded before (:attr:`BatchItem.recorded_before`) only gets its
+    JSON written; `digest` is the input's :func:`~lumiform.io.source_digest`.
+    """
     result = item.result
     if result is None:
         return item
@@ -422,12 +444,57 @@ def _record(item: BatchItem, store: Store | None, out_dir: Path | None) -> Batch
             target = out_dir / f"{item.part_id}.json"
             atomic_write_bytes(target, (result_json(result) + "\n").encode("utf-8"))
             item = replace(item, json_path=str(target))
-        if store is not None:
-            row = store.add(result, part_id=item.part_id, scan_path=item.source)
-            item = replace(item, row_id=row)
+        if store is not None and not item.recorded_before:
+            row = store.add(
+                result,
+                part_id=item.part_id,
+                scan_path=item.source,
+                report_path=item.report_path,
+                source_digest=digest,
+            )
+            item = replace(item, row_id=row, repeat_of=store.get(row).repeat_of)
     except LumiformError as err:
         return replace(item, status="ERROR", error=f"inspected ({item.status}) but {err}")
     return item
+
+
+def _digests(sources: list[str]) -> dict[str, str]:
+    """:func:`~lumiform.io.source_digest` of each readable input (the others error later)."""
+    out = {}
+    for source in sources:
+        try:
+            out[source] = source_digest(source)
+        except InputError:
+            continue
+    return out
+
+
+def _recorded(
+    sources: list[str], digests: dict[str, str], store: Store, recipe_hash: str
+) -> dict[str, BatchItem]:
+    """The inputs the store already holds under `recipe_hash`, as items (not inspected again)."""
+    out: dict[str, BatchItem] = {}
+    for source in sources:
+        if source not in digests:
+            continue
+        rows = store.query(source_digest=digests[source], recipe_hash=recipe_hash, limit=1)
+        if not rows:
+            continue
+        row = rows[0]
+        try:
+            result = row.result
+        except InputError:  # a damaged stored result: inspect the input again
+            continue
+        out[source] = BatchItem(
+            source,
+            Path(source).name,
+            row.verdict,
+            result=result,
+            row_id=row.id,
+            report_path=row.report_path,
+            recorded_before=True,
+        )
+    return out
 
 
 def _output_folder(folder: str | os.PathLike[str], option: str) -> Path:
@@ -453,6 +520,7 @@ def run_batch(
     out_dir: str | os.PathLike[str] | None = None,
     report_dir: str | os.PathLike[str] | None = None,
     progress: Callable[[BatchItem, int, int], None] | None = None,
+    again: bool = False,
 ) -> BatchReport:
     """Inspect every scan folder and height map in `folder` against `recipe`.
 
@@ -479,6 +547,11 @@ def run_batch(
         that holds its maps (with `scheduler`: a folder every worker can write).
     progress : callable, optional
         ``progress(item, done, total)`` after each item (in this process).
+    again : bool
+        Inspect inputs the store already holds under this recipe version too
+        (recorded as re-inspections, ``repeat_of`` their first row); by default
+        they are reported from the store and not inspected (a killed batch run
+        again resumes where it stopped).
 
     Returns
     -------
@@ -522,17 +595,24 @@ def run_batch(
     out = None if out_dir is None else _output_folder(out_dir, "--out")
     pages = None if report_dir is None else str(_output_folder(report_dir, "--report").resolve())
     start = time.perf_counter()
+    digests = _digests(sources) if store is not None else {}
+    done: dict[str, BatchItem] = {}
+    if store is not None and not again:
+        for source, item in _recorded(sources, digests, store, rec.content_hash).items():
+            done[source] = _record(item, store, out)
+            if progress is not None:
+                progress(done[source], len(done), len(sources))
+    todo = [s for s in sources if s not in done]
     if scheduler is not None:
         where = f"dask {scheduler}"
-        stream = _dask(sources, str(recipe_path), scheduler, pages)
+        stream = _dask(todo, str(recipe_path), scheduler, pages) if todo else iter(())
     else:
-        n = min(int(workers or os.cpu_count() or 1), len(sources))
+        n = max(1, min(int(workers or os.cpu_count() or 1), len(todo)))
         where = "in process" if n == 1 else f"{n} processes"
         task = None if pages is None else functools.partial(_inspect_task, report_dir=pages)
-        stream = _local(sources, str(recipe_path), n, task=task)
-    done: dict[str, BatchItem] = {}
+        stream = _local(todo, str(recipe_path), n, task=task)
     for item in stream:
-        item = _record(item, store, out)
+        item = _record(item, store, out, digests.get(item.source))
         done[item.source] = item
         if progress is not None:
             progress(item, len(done), len(sources))

@@ -26,6 +26,7 @@ _CSV_FIXED = (
     "reasons",
     "scan_path",
     "report_path",
+    "repeat_of",
 )
 
 
@@ -41,10 +42,12 @@ def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspect
     """Write stored inspections as CSV, atomically; returns the number of rows.
 
     Columns: ``id, time, part_id, recipe_name, recipe_hash, verdict, n_defects,
-    reasons, scan_path, report_path`` and one column per measurement name (in
-    the order they first appear; empty where a row has none or it could not be
-    measured). Floats keep every digit (``repr``); ``reasons`` joins the failed
-    judgements with ``"; "``.
+    reasons, scan_path, report_path, repeat_of`` (the id of the first
+    inspection of the same scan under the same recipe version, empty for a
+    first one) and one column per measurement name (in the order they first
+    appear; empty where a row has none or it could not be measured). Floats
+    keep every digit (``repr``); ``reasons`` joins the failed judgements with
+    ``"; "``.
 
     Raises
     ------
@@ -57,8 +60,9 @@ def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspect
     >>> import tempfile, pathlib
     >>> with tempfile.TemporaryDirectory() as d:
     ...     n = write_results_csv(pathlib.Path(d) / "r.csv", [])
-    ...     (pathlib.Path(d) / "r.csv").read_text().strip()
-    'id,time,part_id,recipe_name,recipe_hash,verdict,n_defects,reasons,scan_path,report_path'
+    ...     header = (pathlib.Path(d) / "r.csv").read_text().strip().split(",")
+    >>> header[:3], header[-3:]
+    (['id', 'time', 'part_id'], ['scan_path', 'report_path', 'repeat_of'])
     """
     records = []
     names: dict[str, None] = {}
@@ -83,6 +87,7 @@ def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspect
                 "; ".join(result.reasons),
                 _csv_value(row.scan_path),
                 _csv_value(row.report_path),
+                _csv_value(row.repeat_of),
                 *(_csv_value(result.measurements.get(name)) for name in names),
             ]
         )

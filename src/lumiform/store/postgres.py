@@ -28,7 +28,13 @@ from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 from lumiform.errors import InputError
-from lumiform.store.sql import _COLUMNS, _INSERT, APPLICATION_ID, SCHEMA_VERSION, _SQLStore
+from lumiform.store.sql import (
+    _INSERT,
+    APPLICATION_ID,
+    SCHEMA_VERSION,
+    _SQLStore,
+    migration_statements,
+)
 
 if TYPE_CHECKING:
     import psycopg
@@ -39,7 +45,7 @@ _MARKER = "lumiform_store"
 
 _CREATE = [
     f"CREATE TABLE {_MARKER} (application_id bigint NOT NULL, schema_version integer NOT NULL)",
-    f"INSERT INTO {_MARKER} VALUES ({APPLICATION_ID}, {SCHEMA_VERSION})",
+    f"INSERT INTO {_MARKER} VALUES ({APPLICATION_ID}, 1)",
     """CREATE TABLE inspections (
         id bigint GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
         time text COLLATE "C" NOT NULL,
@@ -161,6 +167,7 @@ class PostgresStore(_SQLStore):
                     )
                 for statement in _CREATE:
                     conn.execute(statement)
+                self._migrate(1)
                 return
             if table and not marker:
                 raise InputError(
@@ -179,6 +186,18 @@ class PostgresStore(_SQLStore):
                     f"{self.location}: results store schema {version} is newer than this "
                     f"lumiform's ({SCHEMA_VERSION}); update lumiform."
                 )
+            if version < SCHEMA_VERSION:
+                if self.readonly:
+                    self._legacy = True
+                else:
+                    self._migrate(version)
+
+    def _migrate(self, version: int) -> None:
+        """Schema `version` to :data:`SCHEMA_VERSION`, inside the caller's transaction."""
+        conn = self._connection()
+        for statement in migration_statements(version):
+            conn.execute(statement)
+        conn.execute(f"UPDATE {_MARKER} SET schema_version = %s", [SCHEMA_VERSION])
 
     def _tables(self) -> tuple[bool, bool]:
         row = (
@@ -347,6 +366,6 @@ class PostgresStore(_SQLStore):
                     f"(lumiform_store: {marker}, inspections: {table})."
                 )
             self._version()
-            conn.execute(f"SELECT {_COLUMNS} FROM inspections LIMIT 0")
+            conn.execute(f"SELECT {self._columns} FROM inspections LIMIT 0")
         except pg.Error as err:
             raise self._error(err, "check") from None

@@ -12,6 +12,14 @@ One table, ``inspections``, the same in SQLite and PostgreSQL::
     scan_path    TEXT                  -- optional: raw scan, report (NULL if not given)
     report_path  TEXT
 
+and, from schema 2 on (re-inspections; a store of an older schema is migrated
+when it is first opened for writing, in one transaction, its rows keeping
+NULL there)::
+
+    source_digest  TEXT     -- lumiform.io.source_digest of the inspected input
+    repeat_of      INTEGER  -- a re-inspection: id of the first row with the same
+                            -- source_digest and recipe_hash (NULL for a first one)
+
 with indexes on ``recipe_hash``, ``verdict`` and ``time``. Every write is one
 transaction: an exception, a crash or a lost connection in the middle of
 :meth:`Store.add_many` leaves none of its rows, and the rows committed before
@@ -23,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -41,7 +50,7 @@ APPLICATION_ID = 0x4C465253
 
 
 #: Version of the schema written by this module (``PRAGMA user_version`` in SQLite).
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 _SCHEMA = f"""
@@ -61,21 +70,56 @@ CREATE INDEX IF NOT EXISTS inspections_recipe_hash ON inspections (recipe_hash);
 CREATE INDEX IF NOT EXISTS inspections_verdict ON inspections (verdict);
 CREATE INDEX IF NOT EXISTS inspections_time ON inspections (time);
 PRAGMA application_id = {APPLICATION_ID};
-PRAGMA user_version = {SCHEMA_VERSION};
+PRAGMA user_version = 1;
 COMMIT;
 """
 
+#: The columns added by schema 2 (re-inspections).
+REPEAT_COLUMNS = ("source_digest", "repeat_of")
 
-_COLUMNS = "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
+_BASE_COLUMNS = (
+    "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
+)
 
+_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(REPEAT_COLUMNS)
 
+#: A store of schema 1 opened read-only (not migrated): the new columns read as NULL.
+_LEGACY_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(f"NULL AS {c}" for c in REPEAT_COLUMNS)
+
+# repeat_of is looked up in the same statement, so inside the write's transaction: two
+# rows of one add_many with the same input see each other
 _INSERT = (
     "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, "
-    "verdict, result, scan_path, report_path) VALUES (?, ?, ?, ?, ?, ?, ?, ?)"
+    "verdict, result, scan_path, report_path, source_digest, repeat_of) "
+    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, "
+    "(SELECT MIN(id) FROM inspections WHERE source_digest = ? AND recipe_hash = ?))"
 )
 
 
-_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path"})
+def migration_statements(from_version: int, /) -> list[str]:
+    """SQL that brings the ``inspections`` table from `from_version` to :data:`SCHEMA_VERSION`.
+
+    Examples
+    --------
+    >>> migration_statements(1)[0]
+    'ALTER TABLE inspections ADD COLUMN source_digest TEXT'
+    >>> migration_statements(2)
+    []
+    """
+    out: list[str] = []
+    if from_version < 2:
+        out += [
+            "ALTER TABLE inspections ADD COLUMN source_digest TEXT",
+            "ALTER TABLE inspections ADD COLUMN repeat_of INTEGER",
+            "CREATE INDEX IF NOT EXISTS inspections_source "
+            "ON inspections (source_digest, recipe_hash)",
+        ]
+    return out
+
+
+_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path", "source_digest"})
+
+_DIGEST = re.compile(r"^sha256:[0-9a-f]{64}$")
 
 
 @dataclass(frozen=True)
@@ -91,6 +135,12 @@ class StoredInspection:
     result_json : str
         The stored JSON; :attr:`result` parses it.
     scan_path, report_path : str or None
+    source_digest : str or None
+        :func:`lumiform.io.source_digest` of the inspected input (None in rows
+        stored before schema 2, or when none was given).
+    repeat_of : int or None
+        A re-inspection of the same input under the same recipe version: the
+        id of its first inspection (None for a first inspection).
     """
 
     id: int
@@ -102,6 +152,8 @@ class StoredInspection:
     result_json: str
     scan_path: str | None = None
     report_path: str | None = None
+    source_digest: str | None = None
+    repeat_of: int | None = None
 
     @property
     def result(self) -> InspectionResult:
@@ -137,6 +189,8 @@ class StoredInspection:
             "verdict": self.verdict,
             "scan_path": self.scan_path,
             "report_path": self.report_path,
+            "source_digest": self.source_digest,
+            "repeat_of": self.repeat_of,
             "result": self.payload,
         }
 
@@ -165,6 +219,7 @@ class Store(Protocol):
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id."""
         ...
@@ -184,6 +239,7 @@ class Store(Protocol):
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        source_digest: str | None = None,
     ) -> list[StoredInspection]:
         """Rows matching every given filter, oldest first."""
         ...
@@ -196,6 +252,7 @@ class Store(Protocol):
         part_id: str | None = None,
         since: datetime | str | None = None,
         until: datetime | str | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Number of rows matching the filters."""
         ...
@@ -268,6 +325,12 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
     if not isinstance(part_id, str):
         raise InputError(f"`part_id` must be text; got {part_id!r}.")
     paths = [fields.get(k) for k in ("scan_path", "report_path")]
+    digest = fields.get("source_digest")
+    if digest is not None and not (isinstance(digest, str) and _DIGEST.match(digest)):
+        raise InputError(
+            f"`source_digest` must be 'sha256:' and 64 hex digits "
+            f"(lumiform.io.source_digest); got {digest!r}."
+        )
     return (
         _utc_text(fields.get("time"), "time"),
         part_id,
@@ -276,6 +339,9 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
         result.verdict,
         result_json(result),
         *(None if v is None else os.fspath(v) for v in paths),
+        digest,
+        digest,
+        result.recipe_hash,
     )
 
 
@@ -290,6 +356,11 @@ class _SQLStore:
     location: str
     readonly: bool
     _placeholder = "?"
+    _legacy = False  # a schema-1 store open read-only: the schema-2 columns read as NULL
+
+    @property
+    def _columns(self) -> str:
+        return _LEGACY_COLUMNS if self._legacy else _COLUMNS
 
     # ------------------------------------------------------------------ backend hooks
 
@@ -334,8 +405,14 @@ class _SQLStore:
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        source_digest: str | None = None,
     ) -> int:
-        """Record one result in its own transaction; returns the new row id."""
+        """Record one result in its own transaction; returns the new row id.
+
+        `source_digest` (:func:`lumiform.io.source_digest` of the inspected
+        input) marks a re-inspection: a row whose input and recipe hash the
+        store already holds gets ``repeat_of`` = the first such row's id.
+        """
         (row_id,) = self.add_many(
             [
                 (
@@ -345,6 +422,7 @@ class _SQLStore:
                         "time": time,
                         "scan_path": scan_path,
                         "report_path": report_path,
+                        "source_digest": source_digest,
                     },
                 )
             ]
@@ -390,8 +468,15 @@ class _SQLStore:
         part_id: str | None,
         since: datetime | str | None,
         until: datetime | str | None,
+        source_digest: str | None = None,
     ) -> tuple[str, list[Any]]:
         where, args = [], []
+        if source_digest is not None:
+            if self._legacy:  # a schema-1 store records no input digests
+                where.append("1 = 0")
+            else:
+                where.append("source_digest = ?")
+                args.append(source_digest)
         if recipe_hash is not None:
             where.append("recipe_hash = ?")
             args.append(recipe_hash)
@@ -424,18 +509,22 @@ class _SQLStore:
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        source_digest: str | None = None,
     ) -> list[StoredInspection]:
         """Rows matching every given filter, oldest first.
 
-        `since` is inclusive and `until` exclusive; naive datetimes are UTC.
+        `since` is inclusive and `until` exclusive; naive datetimes are UTC;
+        `source_digest` selects the inspections of one input
+        (:func:`lumiform.io.source_digest`).
         """
         sql, args = self._select(
-            _COLUMNS,
+            self._columns,
             recipe_hash=recipe_hash,
             verdict=verdict,
             part_id=part_id,
             since=since,
             until=until,
+            source_digest=source_digest,
         )
         sql += " ORDER BY time, id"
         if limit is not None:
@@ -452,6 +541,7 @@ class _SQLStore:
         part_id: str | None = None,
         since: datetime | str | None = None,
         until: datetime | str | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Number of rows matching the filters (see :meth:`query`)."""
         sql, args = self._select(
@@ -461,6 +551,7 @@ class _SQLStore:
             part_id=part_id,
             since=since,
             until=until,
+            source_digest=source_digest,
         )
         return int(self._fetch(sql, args)[0][0])
 
@@ -470,7 +561,7 @@ class _SQLStore:
             key = int(row_id)
         except (TypeError, ValueError):
             raise InputError(f"an inspection id is a whole number; got {row_id!r}.") from None
-        rows = self._fetch(f"SELECT {_COLUMNS} FROM inspections WHERE id = ?", [key])
+        rows = self._fetch(f"SELECT {self._columns} FROM inspections WHERE id = ?", [key])
         if not rows:
             raise InputError(
                 f"{self.location}: no inspection with id {row_id} "
@@ -532,6 +623,7 @@ class _SQLStore:
                         "part_id": row.part_id,
                         "scan_path": row.scan_path,
                         "report_path": row.report_path,
+                        "source_digest": row.source_digest,
                     },
                 )
                 for row, new in out

@@ -31,6 +31,7 @@ from lumiform.store.sql import (
     APPLICATION_ID,
     SCHEMA_VERSION,
     _SQLStore,
+    migration_statements,
 )
 
 __all__ = ["ResultStore", "SQLiteStore"]
@@ -129,6 +130,7 @@ class SQLiteStore(_SQLStore):
                 if conn.in_transaction:
                     conn.execute("ROLLBACK")
                 raise
+            self._migrate(1)
         elif app != APPLICATION_ID or "inspections" not in tables:
             raise InputError(
                 f"{self.path} is an SQLite database but not a lumiform results store "
@@ -141,12 +143,31 @@ class SQLiteStore(_SQLStore):
                     f"{self.path}: results store schema {version} is newer than this "
                     f"lumiform's ({SCHEMA_VERSION}); update lumiform."
                 )
+            if version < SCHEMA_VERSION:
+                if self.readonly:
+                    self._legacy = True
+                else:
+                    self._migrate(version)
         if not self.readonly:
             conn.execute("PRAGMA synchronous = FULL")
             # take the write lock once: a store that cannot be written says so now, before
             # an inspection, a report or a result file is made, not after them
             conn.execute("BEGIN IMMEDIATE")
             conn.execute("ROLLBACK")
+
+    def _migrate(self, version: int) -> None:
+        """Bring a store of schema `version` to :data:`SCHEMA_VERSION` in one transaction."""
+        conn = self._connection()
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            for statement in migration_statements(version):
+                conn.execute(statement)
+            conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            conn.execute("COMMIT")
+        except BaseException:
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            raise
 
     def _connection(self) -> sqlite3.Connection:
         if self._conn is None:
