@@ -389,3 +389,126 @@ def test_every_result_key_corrupted_is_refused(tmp_path):
             _refused_by_reader(read_result, path, f"`{key}`")
             count += 1
     assert count > 40
+
+
+# ------------------------------------------------------------- rig.toml, calibrations in scans
+
+#: A station's rig file as `lumiform rig init` + `calibrate lights|reference-plane --rig` wrote
+#: it (values printed by those commands on the simulated station; only their types matter here).
+RIG = """\
+[rig]
+name = "simulated station"
+modality = "photometric_stereo"
+max_calibration_age_days = 30.0
+
+[camera]
+backend = "simulated"
+width_px = 64
+height_px = 64
+pixel_size_mm = [1.25, 1.25]
+bit_depth = 12
+exposure_us = 10000.0
+
+[light]
+backend = "simulated"
+
+[scene]
+part = "pyramid-50"
+seed = 0
+supersample = 1
+shadows = false
+
+[capture]
+calibration = "none"
+
+[calibration.lights]
+date = 2026-12-21T22:09:25Z
+software = "lumiform 0.1.0"
+method = "chrome sphere, 4 images"
+source = "captured by rig.toml"
+directions = [[0.5495, 0.0002, 0.8355], [-0.0002, 0.5495, 0.8355], [-0.5494, 0.0, 0.8355], [0.0001, -0.5495, 0.8355]]
+circle_rms_px = 0.24
+
+[calibration.reference_plane]
+date = 2026-12-21T22:10:18Z
+software = "lumiform 0.1.0"
+method = "chessboard 9x6 inner corners, 5 mm squares"
+source = "simulated chessboard on the base plane"
+pixel_size_mm = [1.25, 1.25]
+rms_mm = 0.0042
+z_scale = 1.0033
+z_reference_mm = 25.0
+z_measured_mm = 24.92
+"""  # noqa: E501
+
+#: rig.toml keys whose zero or negative values the station accepts or defers to the device
+RIG_NONPOSITIVE_OK = {"scene.seed", "camera.gain_db", "calibration.lights.circle_rms_px"}
+RIG_NONPOSITIVE_OK |= {"calibration.reference_plane.rms_mm"}
+
+
+def test_every_rig_toml_key_corrupted_is_refused(tmp_path, capsys):
+    """`lumiform rig show` on a rig file with one bad value: exit 2, one line naming the key."""
+    doc = tomllib.loads(RIG)
+    rig = tmp_path / "rig.toml"
+    assert main(["rig", "show", str(rig.with_name("none.toml"))]) == 2
+    capsys.readouterr()
+    cases = []
+    for path, value in _leaves(doc):
+        if isinstance(value, str) and path.split(".")[-1] in ("method", "source", "name"):
+            continue  # free text
+        if not isinstance(value, int | float | str | list):
+            continue  # the dates (a TOML datetime): their own check below
+        positive = path not in RIG_NONPOSITIVE_OK and not path.startswith("calibration.lights.dir")
+        cases += [(path, bad) for bad in _bad_values(path, value, positive=positive)]
+    cases += [("calibration.lights.date", bad) for bad in ("yesterday", 7, [1])]
+    cases += [(f"{t}.colour_mm", 1.0) for t in ("camera", "scene", "calibration.lights")]
+    assert len(cases) > 80
+    accepted = []
+    for path, bad in cases:
+        edited = copy.deepcopy(doc)
+        _set(edited, path, bad)
+        rig.write_text(tomli_w.dumps(edited))
+        code = main(["rig", "show", str(rig)])
+        got = capsys.readouterr()
+        lines = got.err.strip().splitlines()
+        if code != 2:
+            accepted.append((path, bad, code))
+            continue
+        assert len(lines) == 1 and got.out == "", (path, bad, got)
+        leaf = path.rsplit(".", 1)[-1]
+        assert leaf in lines[0], (path, bad, lines[0])
+    assert accepted == [], "\n".join(map(repr, accepted))
+
+
+def test_every_copied_calibration_key_corrupted_is_refused(tmp_path, capsys):
+    """A scan carries the rig's calibrations (`capture`): each value corrupted in its
+    scan.toml — or edited so it no longer matches its sha256 — is refused by reconstruct."""
+    from lumiform.acquire import parse_rig
+    from lumiform.acquire.capture import with_rig_calibration
+
+    cam = sim.OrthographicCamera(64, 64, (1.25, 1.25), bit_depth=12)
+    ps = sim.simulate_ps_scan("pyramid-50", rig=sim.PhotometricRig(camera=cam, supersample=1))
+    scan = with_rig_calibration(ps, parse_rig(RIG))
+    folder = lio.write_scan(scan, tmp_path / "scan")
+    doc = tomllib.loads((folder / "scan.toml").read_text())
+    cases = []
+    for path, value in _leaves(doc["rig_calibration"], "rig_calibration."):
+        if path.split(".")[-1] in ("method", "source", "date"):
+            continue
+        positive = path.rsplit(".", 1)[-1] not in ("circle_rms_px", "rms_mm", "directions")
+        cases += [(path, bad) for bad in _bad_values(path, value, positive=positive)]
+    cases.append(("rig_calibration.lights.colour_mm", 1.0))
+    assert len(cases) > 40
+    out = tmp_path / "out"
+    for path, bad in cases:
+        edited = copy.deepcopy(doc)
+        _set(edited, path, bad)
+        (folder / "scan.toml").write_text(tomli_w.dumps(edited))
+        _assert_refused(capsys, ["reconstruct", "ps", str(folder), "--out", str(out)], out, path)
+    # a valid value, but not the calibration the scan was captured with: its hash says so
+    edited = copy.deepcopy(doc)
+    edited["rig_calibration"]["reference_plane"]["z_scale"] = 1.5
+    (folder / "scan.toml").write_text(tomli_w.dumps(edited))
+    _assert_refused(
+        capsys, ["reconstruct", "ps", str(folder), "--out", str(out)], out, "rig_calibration"
+    )

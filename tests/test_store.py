@@ -328,12 +328,20 @@ def test_reinspections_are_marked(store_url, results):
         assert store.get(renamed).to_dict()["repeat_of"] == first
 
 
-def test_schema_1_store_is_migrated(tmp_path, results):
-    """A store written before re-inspections were recorded: read as it is, migrated on write."""
+@pytest.mark.parametrize("version", [1, 2])
+def test_older_store_is_migrated(tmp_path, results, version):
+    """A store written before re-inspections were recorded (schema 1: lumiform 0.1;
+    schema 2: with the station's fields): read as it is, migrated on the first write."""
     _recipe, good, _bad = results
     db = tmp_path / "old.db"
     conn = sqlite3.connect(db, isolation_level=None)
     conn.executescript(store_mod._SCHEMA)  # schema 1: the table as lumiform 0.1 made it
+    if version == 2:  # what the station's schema 2 added
+        later = store_mod.migration_statements(2)
+        for statement in store_mod.migration_statements(1):
+            if statement not in later:
+                conn.execute(statement)
+        conn.execute("PRAGMA user_version = 2")
     row = store_mod._row(good, {"part_id": "old"})[:8]
     conn.execute(
         "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, verdict, result, "
@@ -343,9 +351,10 @@ def test_schema_1_store_is_migrated(tmp_path, results):
     conn.close()
     with open_store(db, readonly=True) as store:  # read-only: not migrated, read as it is
         (old,) = store.query()
-        assert (old.part_id, old.source_digest, old.repeat_of) == ("old", None, None)
+        assert (old.part_id, old.source_digest, old.repeat_of, old.serial) == ("old", *[None] * 3)
         assert store.query(source_digest="sha256:" + "a" * 64) == []
-    assert sqlite3.connect(db).execute("PRAGMA user_version").fetchone()[0] == 1
+        assert store.get(old.id).to_dict()["repeat_of"] is None
+    assert sqlite3.connect(db).execute("PRAGMA user_version").fetchone()[0] == version
     with open_store(db) as store:  # opened for writing: migrated in one transaction
         new = store.add(good, part_id="new", source_digest="sha256:" + "a" * 64)
         assert [r.part_id for r in store.query()] == ["old", "new"]
@@ -391,7 +400,7 @@ def test_exception_during_insert_leaves_no_row(store_url, results, monkeypatch):
     with pytest.raises(InputError, match="only InspectionResult"):
         store.add_many([good, "not a result"])
     with pytest.raises(InputError, match="unknown field"):
-        store.add_many([(good, {"operator": "me"})])
+        store.add_many([(good, {"shift_lead": "me"})])
     assert store.count() == 2
     store.add(good, part_id="after")  # the store keeps working
     store.close()

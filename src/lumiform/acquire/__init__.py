@@ -18,7 +18,13 @@ packages (pyserial, …) are optional extras, imported only inside their backend
 
 from __future__ import annotations
 
-from lumiform.acquire.capture import capture, capture_from_rig_file, capture_scan
+from lumiform.acquire.capture import (
+    calibration_meta,
+    capture,
+    capture_from_rig_file,
+    capture_scan,
+    with_rig_calibration,
+)
 from lumiform.acquire.devices import Device, Devices, format_devices, list_devices
 from lumiform.acquire.live import ExposureFeedback, exposure_feedback, run_live
 from lumiform.acquire.projector_window import WindowProjector
@@ -95,6 +101,7 @@ __all__ = [
     "TargetStage",
     "TriggerLine",
     "WindowProjector",
+    "calibration_meta",
     "capture",
     "capture_from_rig_file",
     "capture_ps",
@@ -110,4 +117,5 @@ __all__ = [
     "pattern_set_meta",
     "run_live",
     "simulated_rig",
+    "with_rig_calibration",
 ]

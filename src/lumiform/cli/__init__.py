@@ -32,6 +32,7 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     results,
     simulate,
     sl,
+    station,
 )
 from lumiform.cli._app import app, err_console
 from lumiform.errors import LumiformError
@@ -41,6 +42,8 @@ app.add_typer(results.results_app, name="results")
 app.add_typer(sl.sl_app, name="sl")
 app.add_typer(calibrate.calibrate_app, name="calibrate")
 app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
+app.add_typer(station.rig_app, name="rig")
+app.add_typer(station.recipe_app, name="recipe")
 
 __all__ = ["app", "main", "run"]
 
@@ -55,8 +58,15 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT
     except typer.Exit as exit_:
         return int(exit_.exit_code or 0)
-    except (typer.Abort, KeyboardInterrupt):
+    except typer.Abort:
         err_console.print("aborted")
+        return 130
+    except KeyboardInterrupt:  # `lumiform run` stops cleanly on the first Ctrl-C (exit 2)
+        err_console.print(
+            "[bold red]error:[/] interrupted (Ctrl-C): the work in progress was not finished "
+            "(a part in progress is not recorded; every part shown before is).",
+            highlight=False,
+        )
         return 130
     except typer.TyperException as err:  # usage errors: wrong option, missing argument
         show = getattr(err, "show", None)

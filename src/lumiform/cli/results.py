@@ -187,6 +187,8 @@ def results_summary(
         rows = counted
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
+        if r.run_kind == "repeatability":
+            continue  # one part measured again and again: summarised below, not capability
         key = ("", "") if rec is not None else (r.recipe_hash, r.recipe_name)
         groups.setdefault(key, []).append(r.result)
     report = []
@@ -194,6 +196,7 @@ def results_summary(
         summary = summarize(results, recipe=rec)
         label = (rec.name, rec.content_hash) if rec is not None else (name, h)
         report.append((label, summary))
+    studies = _repeatability(rows)
     if as_json:
         payload = [
             {
@@ -201,6 +204,9 @@ def results_summary(
                 "recipe_hash": h,
                 **dataclasses.asdict(s),
                 "reinspections_not_counted": left_out.get("" if rec is not None else h, 0),
+                "repeatability": [
+                    st.to_dict() for st in studies if rec is not None or st.recipe_hash == h
+                ],
             }
             for (n, h), s in report
         ]
@@ -234,3 +240,15 @@ def results_summary(
             f"{sum(left_out.values())} re-inspection(s) of a scan already inspected: not "
             "counted (--all-inspections counts them)"
         )
+    if studies:
+        from lumiform.cli.station import _repeat_table
+
+        for study in studies:
+            out_console.print(_repeat_table(study))
+
+
+def _repeatability(rows):
+    """The repeatability studies (``lumiform run --repeat``) among the selected rows."""
+    from lumiform.station.repeat import studies_in
+
+    return studies_in(rows)

@@ -32,13 +32,14 @@ from lumiform._schema import (
 from lumiform.errors import InputError
 from lumiform.inspect.compare import Comparison
 from lumiform.inspect.defects import DEFECT_KINDS, Defect
-from lumiform.inspect.recipe import TOOLS, DefectRule, MeasurementSpec, Recipe
+from lumiform.inspect.recipe import AREAL_TOOLS, TOOLS, DefectRule, MeasurementSpec, Recipe
 from lumiform.measure import (
     areal_parameters,
     areal_step_height,
     crop,
     flatness,
     part_dimensions,
+    scale_limited,
     volume,
 )
 from lumiform.types import HeightMap
@@ -277,18 +278,37 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _measure_one(spec: MeasurementSpec, hm: HeightMap, comparison: Comparison | None) -> float:
+def _measure_one(
+    spec: MeasurementSpec,
+    hm: HeightMap,
+    comparison: Comparison | None,
+    cache: dict[str, Any] | None = None,
+) -> float:
     tool = spec.tool
     if tool in ("width", "length", "height"):
-        dims = part_dimensions(hm)
-        return float(getattr(dims, f"{tool}_mm"))
+        # one part_dimensions per map for all three tools (it costs about 1.5 s at 1296 × 966)
+        cache = {} if cache is None else cache
+        if "dims" not in cache:
+            cache["dims"] = part_dimensions(hm)
+        return float(getattr(cache["dims"], f"{tool}_mm"))
     region_hm = hm
     if spec.region_mm is not None and spec.tool != "step_height":
         x0, y0, x1, y1 = spec.region_mm
         region_hm = crop(hm, x_mm=(x0, x1), y_mm=(y0, y1))
     if tool == "flatness":
         return float(flatness(region_hm).flatness_mm)
-    if tool in ("Sa", "Sq", "Sp", "Sv", "Sz", "Ssk", "Sku"):
+    if tool in AREAL_TOOLS:
+        if spec.has_operators:
+            # the measurement's own ISO 25178 operators on its region; without a form the
+            # map is taken as the recipe's [level] left it
+            region_hm, _ = scale_limited(
+                region_hm,
+                form=spec.form or "none",
+                ls_mm=None if spec.s_filter_um is None else spec.s_filter_um / 1000.0,
+                lc_mm=spec.l_filter_mm,
+                robust=spec.robust,
+                edge_mm=spec.edge_mm,
+            )
         par = areal_parameters(region_hm)
         for symbol, value, _unit in par.as_rows():
             if symbol == tool:
@@ -327,9 +347,10 @@ def take_measurements(
     None, judged FAIL with the tool's message as the reason.
     """
     values: dict[str, float | None] = {}
+    cache: dict[str, Any] = {}
     for spec in recipe.measurements:
         try:
-            values[spec.name] = _finite(_measure_one(spec, heightmap, comparison))
+            values[spec.name] = _finite(_measure_one(spec, heightmap, comparison, cache))
         except InputError:
             values[spec.name] = None
     return values

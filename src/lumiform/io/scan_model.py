@@ -1,8 +1,8 @@
 """The typed model of ``scan.toml``: every key lumiform reads, with its type, unit and range.
 
 :func:`lumiform.io.read_scan` validates the whole file against :class:`ScanFile`
-before any image is decoded, and every reconstruction reads its values through
-:func:`scan_sections` (which validates a scan built in memory the same way), so
+before any image is decoded (:func:`scan_sections` validates a scan built in
+memory the same way), so
 a value of the wrong type, NaN or infinity, a zero or negative length, a role
 list that is not a list, … is one :class:`~lumiform.errors.InputError` naming
 ``scan.toml``, the line and the key — never a traceback from a ``float()`` deep
@@ -16,9 +16,10 @@ devices or its simulated scene report (``[camera]``, ``[lights]``,
 description, and new top-level tables) may hold keys lumiform does not read:
 those are kept, unless one is a near-miss of a key lumiform reads
 (``pixel_size_mn`` beside ``pixel_size_mm``, a typo that would otherwise be
-silently ignored), which is refused with the key it resembles. The tables
-written by lumiform's calibrations (``[rig_calibration.*]``) are validated by
-the reconstruction that reads them.
+silently ignored), which is refused with the key it resembles. The
+calibrations a capture copies from the rig file (``[rig_calibration.*]``) are
+validated by the rig file's own models
+(:mod:`lumiform.io.calibration_tables`), their ``sha256`` included.
 
 Why pydantic (see :mod:`lumiform._schema`): its errors carry the location, the
 value and the kind of error, ``Field`` constraints state units and ranges in
@@ -47,6 +48,7 @@ from lumiform._schema import (
     Triple,
     validate_file,
 )
+from lumiform.io.calibration_tables import ScanCalibrations, SlReferenceModel
 from lumiform.types import Scan
 
 __all__ = ["ScanFile", "scan_sections", "validate_scan_document"]
@@ -110,6 +112,7 @@ class CameraTable(_Open):
 
     pixel_size_mm: PositivePair | None = None
     pixel_size_mm_nominal: PositivePair | None = None
+    pixel_size_from: Str | None = None  # "rig_calibration.reference_plane" after capture
     bit_depth: BitDepth | None = None
     resolution_px: tuple[PositiveWhole, PositiveWhole] | None = None
     full_well_e: Positive | None = None
@@ -125,6 +128,7 @@ class LightsTable(_Open):
 
     directions: list[Triple] | None = Field(default=None, min_length=3)
     intensities: list[Positive] | None = None
+    directions_from: Str | None = None  # "rig_calibration.lights" after capture
     # the photometric-stereo ring (seed 002)
     kind: Str | None = None
     model: Str | None = None
@@ -188,17 +192,8 @@ class CalibrationTable(FileModel):
     chrome_sphere: ChromeSphereTable | None = None
 
 
-class ReferenceModelTable(FileModel):
-    """``[structured.model]``: the seed's reference-plane model (L, t, d, pixel maps)."""
-
-    L_mm: Positive
-    t_mm: Number
-    d_mm: Positive
-    proj_origin_px: Number
-    proj_pitch_mm: Positive
-    cam_origin_px: Number
-    cam_pitch_mm: Positive
-    axis: Literal["x", "y"] = "x"
+#: ``[structured.model]``: the seed's reference-plane model (L, t, d, pixel maps).
+ReferenceModelTable = SlReferenceModel
 
 
 class SlCalibrationTable(FileModel):
@@ -307,7 +302,7 @@ class ScanFile(_Open):
     truth: TruthTable | None = None
     simulated: Flag | None = None
     seed: NonNegativeWhole | None = None
-    rig_calibration: dict[str, dict[str, Any]] | None = None
+    rig_calibration: ScanCalibrations | None = None
     acquisition: dict[str, Any] | None = None
     images: list[ImageEntry] | None = None
 

@@ -188,7 +188,7 @@ class PostgresStore(_SQLStore):
                 )
             if version < SCHEMA_VERSION:
                 if self.readonly:
-                    self._legacy = True
+                    self._legacy = version
                 else:
                     self._migrate(version)
 

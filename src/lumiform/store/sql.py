@@ -12,9 +12,22 @@ One table, ``inspections``, the same in SQLite and PostgreSQL::
     scan_path    TEXT                  -- optional: raw scan, report (NULL if not given)
     report_path  TEXT
 
-and, from schema 2 on (re-inspections; a store of an older schema is migrated
-when it is first opened for writing, in one transaction, its rows keeping
-NULL there)::
+and, from schema 2 on (the station's traceability, :data:`STATION_COLUMNS`;
+a store of schema 1 is migrated when it is first opened for writing, in one
+transaction, its rows keeping NULL there)::
+
+    serial            TEXT   -- the part's serial number
+    rig_name          TEXT   -- [rig] name of the station
+    rig_calibration   TEXT   -- JSON {kind: "sha256:…"} of the calibrations used
+    software_version  TEXT   -- "lumiform 0.1.0"
+    host              TEXT
+    operator          TEXT
+    timings           TEXT   -- JSON {"capture_s": …, "reconstruct_s": …, …}
+    run_id            TEXT   -- the `lumiform run` that made the row
+    run_kind          TEXT   -- "production" or "repeatability"
+
+and, from schema 3 on (re-inspections, :data:`REPEAT_COLUMNS`; migrated the
+same way)::
 
     source_digest  TEXT     -- lumiform.io.source_digest of the inspected input
     repeat_of      INTEGER  -- a re-inspection: id of the first row with the same
@@ -50,7 +63,7 @@ APPLICATION_ID = 0x4C465253
 
 
 #: Version of the schema written by this module (``PRAGMA user_version`` in SQLite).
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 _SCHEMA = f"""
@@ -74,25 +87,49 @@ PRAGMA user_version = 1;
 COMMIT;
 """
 
-#: The columns added by schema 2 (re-inspections).
-REPEAT_COLUMNS = ("source_digest", "repeat_of")
+
+#: The station's record fields added by schema 2, with their SQL types (see the module notes).
+STATION_COLUMNS = (
+    "serial",
+    "rig_name",
+    "rig_calibration",
+    "software_version",
+    "host",
+    "operator",
+    "timings",
+    "run_id",
+    "run_kind",
+)
+
+#: Station fields stored as JSON text.
+_JSON_FIELDS = ("rig_calibration", "timings")
 
 _BASE_COLUMNS = (
     "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
 )
 
-_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(REPEAT_COLUMNS)
+#: The columns added by schema 3 (re-inspections).
+REPEAT_COLUMNS = ("source_digest", "repeat_of")
 
-#: A store of schema 1 opened read-only (not migrated): the new columns read as NULL.
-_LEGACY_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(f"NULL AS {c}" for c in REPEAT_COLUMNS)
+_COLUMNS = ", ".join((_BASE_COLUMNS, *STATION_COLUMNS, *REPEAT_COLUMNS))
+
+
+def _columns_of(version: int) -> str:
+    """The columns of a store of schema `version` open read-only (later ones read as NULL)."""
+    station = STATION_COLUMNS if version >= 2 else tuple(f"NULL AS {c}" for c in STATION_COLUMNS)
+    repeat = REPEAT_COLUMNS if version >= 3 else tuple(f"NULL AS {c}" for c in REPEAT_COLUMNS)
+    return ", ".join((_BASE_COLUMNS, *station, *repeat))
+
 
 # repeat_of is looked up in the same statement, so inside the write's transaction: two
 # rows of one add_many with the same input see each other
 _INSERT = (
     "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, "
-    "verdict, result, scan_path, report_path, source_digest, repeat_of) "
-    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, "
-    "(SELECT MIN(id) FROM inspections WHERE source_digest = ? AND recipe_hash = ?))"
+    "verdict, result, scan_path, report_path, "
+    + ", ".join((*STATION_COLUMNS, *REPEAT_COLUMNS))
+    + ") VALUES ("
+    + ", ".join("?" * (9 + len(STATION_COLUMNS)))
+    + ", (SELECT MIN(id) FROM inspections WHERE source_digest = ? AND recipe_hash = ?))"
 )
 
 
@@ -102,12 +139,18 @@ def migration_statements(from_version: int, /) -> list[str]:
     Examples
     --------
     >>> migration_statements(1)[0]
+    'ALTER TABLE inspections ADD COLUMN serial TEXT'
+    >>> migration_statements(2)[0]
     'ALTER TABLE inspections ADD COLUMN source_digest TEXT'
-    >>> migration_statements(2)
+    >>> migration_statements(3)
     []
     """
     out: list[str] = []
     if from_version < 2:
+        out += [f"ALTER TABLE inspections ADD COLUMN {c} TEXT" for c in STATION_COLUMNS]
+        out.append("CREATE INDEX IF NOT EXISTS inspections_run_id ON inspections (run_id)")
+        out.append("CREATE INDEX IF NOT EXISTS inspections_serial ON inspections (serial)")
+    if from_version < 3:
         out += [
             "ALTER TABLE inspections ADD COLUMN source_digest TEXT",
             "ALTER TABLE inspections ADD COLUMN repeat_of INTEGER",
@@ -117,7 +160,9 @@ def migration_statements(from_version: int, /) -> list[str]:
     return out
 
 
-_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path", "source_digest"})
+_FIELDS = frozenset(
+    {"part_id", "time", "scan_path", "report_path", "source_digest", *STATION_COLUMNS}
+)
 
 _DIGEST = re.compile(r"^sha256:[0-9a-f]{64}$")
 
@@ -135,9 +180,13 @@ class StoredInspection:
     result_json : str
         The stored JSON; :attr:`result` parses it.
     scan_path, report_path : str or None
+    serial, rig_name, software_version, host, operator, run_id, run_kind : str or None
+        The station's record (schema 2; None in rows stored before).
+    rig_calibration, timings : str or None
+        JSON text; :attr:`calibration_hashes` and :attr:`timing` parse them.
     source_digest : str or None
-        :func:`lumiform.io.source_digest` of the inspected input (None in rows
-        stored before schema 2, or when none was given).
+        :func:`lumiform.io.source_digest` of the inspected input (schema 3; None
+        in rows stored before, or when none was given).
     repeat_of : int or None
         A re-inspection of the same input under the same recipe version: the
         id of its first inspection (None for a first inspection).
@@ -152,8 +201,27 @@ class StoredInspection:
     result_json: str
     scan_path: str | None = None
     report_path: str | None = None
+    serial: str | None = None
+    rig_name: str | None = None
+    rig_calibration: str | None = None
+    software_version: str | None = None
+    host: str | None = None
+    operator: str | None = None
+    timings: str | None = None
+    run_id: str | None = None
+    run_kind: str | None = None
     source_digest: str | None = None
     repeat_of: int | None = None
+
+    @property
+    def calibration_hashes(self) -> dict[str, str]:
+        """``{kind: sha256}`` of the rig calibrations the part was measured with."""
+        return _json_object(self.rig_calibration)
+
+    @property
+    def timing(self) -> dict[str, float]:
+        """Seconds per stage of the part's cycle (capture, reconstruct, inspect, …)."""
+        return _json_object(self.timings)
 
     @property
     def result(self) -> InspectionResult:
@@ -189,6 +257,9 @@ class StoredInspection:
             "verdict": self.verdict,
             "scan_path": self.scan_path,
             "report_path": self.report_path,
+            **{c: getattr(self, c) for c in STATION_COLUMNS if c not in _JSON_FIELDS},
+            "rig_calibration": self.calibration_hashes,
+            "timings": self.timing,
             "source_digest": self.source_digest,
             "repeat_of": self.repeat_of,
             "result": self.payload,
@@ -219,6 +290,7 @@ class Store(Protocol):
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        station: Mapping[str, Any] | None = None,
         source_digest: str | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id."""
@@ -339,6 +411,7 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
         result.verdict,
         result_json(result),
         *(None if v is None else os.fspath(v) for v in paths),
+        *_station_values(fields),
         digest,
         digest,
         result.recipe_hash,
@@ -356,11 +429,13 @@ class _SQLStore:
     location: str
     readonly: bool
     _placeholder = "?"
-    _legacy = False  # a schema-1 store open read-only: the schema-2 columns read as NULL
+    #: The schema of an older store open read-only (not migrated; later columns read as
+    #: NULL), or None.
+    _legacy: int | None = None
 
     @property
     def _columns(self) -> str:
-        return _LEGACY_COLUMNS if self._legacy else _COLUMNS
+        return _COLUMNS if self._legacy is None else _columns_of(self._legacy)
 
     # ------------------------------------------------------------------ backend hooks
 
@@ -405,13 +480,17 @@ class _SQLStore:
         time: datetime | str | None = None,
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
+        station: Mapping[str, Any] | None = None,
         source_digest: str | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id.
 
-        `source_digest` (:func:`lumiform.io.source_digest` of the inspected
-        input) marks a re-inspection: a row whose input and recipe hash the
-        store already holds gets ``repeat_of`` = the first such row's id.
+        `station` holds the station's record fields (:data:`STATION_COLUMNS`:
+        serial, rig_name, rig_calibration, software_version, host, operator,
+        timings, run_id, run_kind). `source_digest`
+        (:func:`lumiform.io.source_digest` of the inspected input) marks a
+        re-inspection: a row whose input and recipe hash the store already
+        holds gets ``repeat_of`` = the first such row's id.
         """
         (row_id,) = self.add_many(
             [
@@ -423,6 +502,7 @@ class _SQLStore:
                         "scan_path": scan_path,
                         "report_path": report_path,
                         "source_digest": source_digest,
+                        **dict(station or {}),
                     },
                 )
             ]
@@ -472,7 +552,7 @@ class _SQLStore:
     ) -> tuple[str, list[Any]]:
         where, args = [], []
         if source_digest is not None:
-            if self._legacy:  # a schema-1 store records no input digests
+            if self._legacy is not None and self._legacy < 3:  # no input digests recorded
                 where.append("1 = 0")
             else:
                 where.append("source_digest = ?")
@@ -629,3 +709,34 @@ class _SQLStore:
                 for row, new in out
             )
         return out
+
+
+# ---------------------------------------------------------------------- station fields (schema 2)
+
+
+def _json_object(text: str | None) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _station_values(fields: Mapping[str, Any]) -> list[Any]:
+    """The :data:`STATION_COLUMNS` of one row, checked (JSON fields as compact text)."""
+    out: list[Any] = []
+    for column in STATION_COLUMNS:
+        value = fields.get(column)
+        if value is None:
+            out.append(None)
+        elif column in _JSON_FIELDS:
+            if not isinstance(value, Mapping):
+                raise InputError(f"`{column}` must be a mapping; got {value!r}.")
+            out.append(json.dumps(dict(value), sort_keys=True, allow_nan=False))
+        elif isinstance(value, str):
+            out.append(value)
+        else:
+            raise InputError(f"`{column}` must be text; got {value!r}.")
+    return out

@@ -145,7 +145,7 @@ class SQLiteStore(_SQLStore):
                 )
             if version < SCHEMA_VERSION:
                 if self.readonly:
-                    self._legacy = True
+                    self._legacy = version
                 else:
                     self._migrate(version)
         if not self.readonly:
