@@ -446,6 +446,7 @@ RIG_NONPOSITIVE_OK = {"scene.seed", "camera.gain_db", "calibration.lights.circle
 RIG_NONPOSITIVE_OK |= {"calibration.reference_plane.rms_mm"}
 
 
+@pytest.mark.slow
 def test_every_rig_toml_key_corrupted_is_refused(tmp_path, capsys):
     """`lumiform rig show` on a rig file with one bad value: exit 2, one line naming the key."""
     doc = tomllib.loads(RIG)
@@ -480,6 +481,7 @@ def test_every_rig_toml_key_corrupted_is_refused(tmp_path, capsys):
     assert accepted == [], "\n".join(map(repr, accepted))
 
 
+@pytest.mark.slow
 def test_every_copied_calibration_key_corrupted_is_refused(tmp_path, capsys):
     """A scan carries the rig's calibrations (`capture`): each value corrupted in its
     scan.toml — or edited so it no longer matches its sha256 — is refused by reconstruct."""

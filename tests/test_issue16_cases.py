@@ -321,6 +321,7 @@ def _summary(capsys, db: Path, *extra: str) -> dict:
     return group
 
 
+@pytest.mark.slow
 def test_reinspection_is_marked_and_counted_once(tmp_path, capsys):
     """Rerunning the same scans recorded them again and yield counted them twice (issue 16).
 
