@@ -38,6 +38,7 @@ from lumiform.station import (
 from lumiform.station.calibrations import calibrate_lights, calibrate_reference_plane
 from lumiform.station.recipes import load_recipe_version
 from lumiform.store import SQLiteStore
+from lumiform.store.sql import SCHEMA_VERSION
 
 SMALL = {"width_px": 324, "height_px": 242, "pixel_size_mm": 0.3}
 
@@ -279,10 +280,10 @@ def test_schema_1_store_is_migrated(tmp_path, station):
     with SQLiteStore(path) as db:
         assert db.count() == 0
     conn = sqlite3.connect(path)
-    assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
     columns = [r[1] for r in conn.execute("PRAGMA table_info(inspections)")]
     conn.close()
-    assert "serial" in columns and "run_kind" in columns
+    assert "serial" in columns and "run_kind" in columns and "repeat_of" in columns
 
 
 def test_inspect_prints_the_fail_reasons(tmp_path, station, capsys):

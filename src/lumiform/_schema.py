@@ -19,13 +19,47 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from lumiform.errors import InputError
 
-__all__ = ["FileModel", "toml_line", "validate_file"]
+__all__ = [
+    "FileModel",
+    "NonNegative",
+    "NonNegativeWhole",
+    "Number",
+    "Positive",
+    "PositivePair",
+    "PositiveWhole",
+    "Text",
+    "Triple",
+    "Whole",
+    "toml_line",
+    "validate_file",
+]
+
+# Numbers in files are strict: a TOML/JSON number (an integer is taken as a real), never
+# text such as "0.1" or "5 mm", never a boolean; NaN and infinity are refused by FileModel.
+Number = Annotated[float, Strict()]
+"""A finite real number."""
+Positive = Annotated[float, Strict(), Field(gt=0)]
+"""A finite real number > 0 (a length, a pixel size, a radius)."""
+NonNegative = Annotated[float, Strict(), Field(ge=0)]
+"""A finite real number >= 0."""
+Whole = Annotated[int, Strict()]
+"""A whole number (not 2.0, not true)."""
+PositiveWhole = Annotated[int, Strict(), Field(ge=1)]
+"""A whole number >= 1 (a count, a size in pixels)."""
+NonNegativeWhole = Annotated[int, Strict(), Field(ge=0)]
+"""A whole number >= 0 (an index, a seed)."""
+Triple = tuple[Number, Number, Number]
+"""Three finite numbers ``[x, y, z]`` (a vector)."""
+PositivePair = tuple[Positive, Positive]
+"""Two numbers > 0, ``[dx, dy]`` (a pixel size)."""
+Text = Annotated[str, Strict(), Field(min_length=1)]
+"""Non-empty text."""
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -74,15 +108,25 @@ def toml_line(text: str, path: tuple[str | int, ...]) -> int | None:
             parts = tuple(p.strip().strip("\"'") for p in key.group(1).split("."))
             if (*table, *parts) == tuple(path):
                 return number
-    for cut in range(len(path) - 1, 0, -1):
+    for cut in range(len(path), 0, -1):
         if path[:cut] in header_line:
             return header_line[path[:cut]]
     return None
 
 
+# Where pydantic names the member of a union (``constrained-int``, ``list[int]``) in the
+# location; not a key of the file.
+_TYPE_TAG = re.compile(
+    r"^(constrained-|function-|lax-|strict-|json-|list\[|tuple\[|dict\[|union\[|literal\[)"
+    r"|^(int|float|str|bool|none|list|dict|tuple)$"
+)
+
+
 def _dotted(loc: tuple[str | int, ...]) -> str:
     out = ""
     for part in loc:
+        if isinstance(part, str) and _TYPE_TAG.match(part):
+            continue
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
 
@@ -97,6 +141,14 @@ def _sentence(error: Mapping[str, Any]) -> str:
         return "is required but missing"
     if kind == "finite_number":
         return "must be a finite number (not NaN or infinity)"
+    if kind in ("tuple_type", "list_type"):
+        return "must be an array of values in brackets, such as [0.1, 0.1]"
+    if kind == "float_type":
+        return "must be a number (no quotes, no unit)"
+    if kind == "dict_type":
+        return "must be a table (a TOML [table] or a JSON object)"
+    if kind == "int_type":
+        return "must be a whole number (no quotes, no decimal point)"
     msg = msg.replace("Input should be", "must be").replace("Value error, ", "")
     return msg[0].lower() + msg[1:] if msg else "is not valid"
 
@@ -110,6 +162,7 @@ def validate_file(
     text: str | None = None,
     prefix: tuple[str | int, ...] = (),
     fixes: Mapping[str, str] | None = None,
+    fix: str | None = None,
 ) -> M:
     """Validate parsed file contents against `model`; raise one clear InputError.
 
@@ -129,6 +182,9 @@ def validate_file(
     fixes : mapping, keyword-only, optional
         A fix per dotted key (``{"camera.pixel_size_mm": "measure it with
         lumiform calibrate camera"}``), added to the message.
+    fix : str, keyword-only, optional
+        The fix for every other key (``"write the file again with lumiform
+        calibrate camera"``).
 
     Returns
     -------
@@ -158,19 +214,31 @@ def validate_file(
     except ValidationError as err:
         errors = err.errors(include_url=False)
         first = errors[0]
-        loc = (*prefix, *first.get("loc", ()))
+        loc = tuple(
+            p
+            for p in (*prefix, *first.get("loc", ()))
+            if not (isinstance(p, str) and _TYPE_TAG.match(p))
+        )
         key = _dotted(loc)
         line = toml_line(text, loc) if text is not None and loc else None
         where = f"{source}, line {line}" if line else source
-        message = f"{where}: `{key}` {_sentence(first)}"
-        if first.get("type") not in ("missing",):
-            message += f"; got {first.get('input')!r}"
-        message += "."
-        fix = (fixes or {}).get(key)
-        if fix:
-            message += f" {fix[0].upper()}{fix[1:]}."
-        if len(errors) > 1:
-            others = ", ".join(f"`{_dotted((*prefix, *e.get('loc', ())))}`" for e in errors[1:4])
-            more = "" if len(errors) <= 4 else f" and {len(errors) - 4} more"
-            message += f" Also wrong: {others}{more}."
+        what = _sentence(first)
+        if first.get("type") == "value_error":  # a validator's text names its keys itself
+            message = f"{where}: in `{key}`: {what}" if key else f"{where}: {what}"
+        else:
+            message = f"{where}: `{key}` {what}"
+        found = first.get("input")
+        if first.get("type") != "missing" and not isinstance(found, Mapping):
+            shown = repr(found)
+            message += f"; got {shown if len(shown) <= 80 else shown[:77] + '...'}"
+        if not message.endswith((".", "?")):
+            message += "."
+        advice = (fixes or {}).get(key) or fix
+        if advice:
+            message += f" {advice[0].upper()}{advice[1:]}."
+        rest = list(dict.fromkeys(_dotted((*prefix, *e.get("loc", ()))) for e in errors[1:]))
+        rest = [k for k in rest if k != key]
+        if rest:
+            more = "" if len(rest) <= 3 else f" and {len(rest) - 3} more"
+            message += f" Also wrong: {', '.join(f'`{k}`' for k in rest[:3])}{more}."
         raise InputError(message) from None

@@ -58,11 +58,19 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import ConfigDict, create_model
+from pydantic import ConfigDict, Field, create_model
 
-from lumiform._schema import FileModel, toml_line, validate_file
+from lumiform._schema import (
+    FileModel,
+    NonNegative,
+    NonNegativeWhole,
+    Positive,
+    PositiveWhole,
+    toml_line,
+    validate_file,
+)
 from lumiform.acquire.rig_calibration import (
     HistoryEntry,
     RigCalibrations,
@@ -144,39 +152,44 @@ class _Table(FileModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
+# sizes, times and counts in their unit, > 0 (a zero exposure or width is a typo, not a device)
+_BitDepth = Annotated[int, Field(ge=1, le=16)]
+
+
 class _CameraCommon(_Table):
     backend: str = "simulated"
     model: str | None = None
-    exposure_us: float | None = None
+    exposure_us: Positive | None = None
     gain_db: float | None = None
     pixel_format: str | None = None
     trigger_mode: str | None = None
-    pixel_size_mm: list[Any] | None = None
+    # a list, not a tuple: the tables are strict, and a TOML array is a list
+    pixel_size_mm: Annotated[list[Positive], Field(min_length=2, max_length=2)] | None = None
 
 
 class _SimulatedCamera(_CameraCommon):
-    width_px: int | None = None
-    height_px: int | None = None
-    bit_depth: int | None = None
-    full_well_e: float | None = None
-    read_noise_e: float | None = None
+    width_px: PositiveWhole | None = None
+    height_px: PositiveWhole | None = None
+    bit_depth: _BitDepth | None = None
+    full_well_e: Positive | None = None
+    read_noise_e: NonNegative | None = None
     noise: bool | None = None
 
 
 class _ReplayCamera(_CameraCommon):
     folder: str | None = None
-    frame_period_s: float | None = None
-    bit_depth: int | None = None
+    frame_period_s: Positive | None = None
+    bit_depth: _BitDepth | None = None
 
 
 class _OpenCVCamera(_CameraCommon):
-    index: int | None = None
+    index: NonNegativeWhole | None = None
     source: str | None = None
     api: str | None = None
-    width_px: int | None = None
-    height_px: int | None = None
-    fps: float | None = None
-    frame_period_s: float | None = None
+    width_px: PositiveWhole | None = None
+    height_px: PositiveWhole | None = None
+    fps: Positive | None = None
+    frame_period_s: Positive | None = None
 
 
 class _GenICamCamera(_CameraCommon):
@@ -250,24 +263,24 @@ _LIGHT_MODELS: dict[str, type[_Table]] = {
 
 class _PsScene(_Table):
     part: str | None = None
-    seed: int | None = None
-    exposure: float | None = None
+    seed: NonNegativeWhole | None = None
+    exposure: Positive | None = None
     shadows: bool | None = None
-    supersample: int | None = None
-    part_albedo: float | None = None
-    base_albedo: float | None = None
-    sphere_radius_mm: float | None = None
+    supersample: PositiveWhole | None = None
+    part_albedo: Positive | None = None
+    base_albedo: Positive | None = None
+    sphere_radius_mm: Positive | None = None
 
 
 class _SlScene(_Table):
     part: str | None = None
-    seed: int | None = None
-    albedo: float | None = None
+    seed: NonNegativeWhole | None = None
+    albedo: Positive | None = None
 
 
 class _RingScene(_Table):
     part: str | None = None
-    seed: int | None = None
+    seed: NonNegativeWhole | None = None
 
 
 _SCENE_MODELS: dict[str, type[_Table]] = {

@@ -46,33 +46,60 @@ def inspect_part(
         bool, typer.Option("--no-store", help="Do not record the result in a results store.")
     ] = False,
 ) -> None:
-    """Judge a part against a recipe: exit 0 for PASS, 1 for FAIL, 2 for an error.
+    """Judge a part against a recipe: exit 0 for PASS, 1 for FAIL, 2 for an error, 3 for a bug.
 
     Every inspection is recorded in the results store unless ``--no-store``.
+    The outputs and the store are checked before the inspection starts; if the
+    store then refuses the record, the message says which files were written.
+    Inspecting a scan the store already holds under the same recipe version is
+    recorded as a re-inspection, which ``results summary`` counts once.
     """
+    import contextlib
+
     from lumiform import store as lstore
+    from lumiform.io import check_output_file, source_digest
     from lumiform.pipeline import inspect_source
     from lumiform.report.write import write_report
 
     if store is not None and no_store:
         raise InputError("--store and --no-store contradict each other; give one.")
-    rec = lstore.read_recipe(recipe)
-    with err_console.status("inspecting…") as status:
-        result, hm, scan = inspect_source(source, rec, progress=_progress(status))
-    if report is not None:
-        write_report(
-            report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
-        )
     if out is not None:
-        lstore.write_result(out, result)
-    if not no_store:
-        with lstore.open_store(store or lstore.default_store()) as db:
-            db.add(
-                result,
-                part_id=source.name,
-                scan_path=str(source.resolve()),
-                report_path=report and str(report.resolve()),
+        check_output_file(out, option="--out")
+    if report is not None:
+        if report.suffix.lower() not in (".html", ".htm"):
+            raise InputError(f"a report is an HTML file; --report {report} must end in .html.")
+        check_output_file(report, option="--report")
+    rec = lstore.read_recipe(recipe)
+    with contextlib.ExitStack() as stack:
+        db = None if no_store else stack.enter_context(_open_results(store, readonly=False))
+        with err_console.status("inspecting…") as status:
+            result, hm, scan = inspect_source(source, rec, progress=_progress(status))
+        written = []
+        if report is not None:
+            write_report(
+                report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
             )
+            written.append(f"the report {report}")
+        if out is not None:
+            lstore.write_result(out, result)
+            written.append(f"the result {out}")
+        repeat_of = None
+        if db is not None:
+            try:
+                row_id = db.add(
+                    result,
+                    part_id=source.name,
+                    scan_path=str(source.resolve()),
+                    report_path=report and str(report.resolve()),
+                    source_digest=source_digest(source),
+                )
+                repeat_of = db.get(row_id).repeat_of
+            except InputError as err:
+                files = " and ".join(written) if written else "nothing else"
+                raise InputError(
+                    f"inspected ({result.verdict}) and wrote {files}, but the result is NOT "
+                    f"recorded in the store: {err}"
+                ) from None
     if as_json:
         out_console.print(lstore.result_json(result), highlight=False, soft_wrap=True)
     else:
@@ -80,6 +107,13 @@ def inspect_part(
         out_console.print(f"[bold {colour}]{result.verdict}[/] — recipe {rec.content_hash[:19]}")
         for reason in result.reasons:
             out_console.print(f"  {rich_escape(reason)}", highlight=False, soft_wrap=True)
+    if repeat_of is not None:
+        err_console.print(
+            f"re-inspection: the store holds this scan under this recipe version as inspection "
+            f"{repeat_of}; `lumiform results summary` counts it once "
+            "(--all-inspections counts every one)",
+            highlight=False,
+        )
     raise typer.Exit(result.exit_code)
 
 
@@ -110,10 +144,20 @@ def inspect_batch(
     as_json: Annotated[bool, typer.Option("--json", help="Print the batch report as JSON.")] = (
         False
     ),
+    again: Annotated[
+        bool,
+        typer.Option(
+            "--again",
+            help="Also inspect the inputs the store already holds under this recipe version "
+            "(recorded as re-inspections, counted once by `results summary`).",
+        ),
+    ] = False,
 ) -> None:
     """Inspect every scan and height map in FOLDER in parallel.
 
-    Exit 0 when all PASS, 1 when any FAIL, 2 when any item had an error.
+    Exit 0 when all PASS, 1 when any FAIL, 2 when any item had an error, 3 for
+    a bug. Inputs the store already holds under this recipe version are not
+    inspected again (a killed batch run again resumes) unless ``--again``.
     """
     import contextlib
 
@@ -153,6 +197,7 @@ def inspect_batch(
             out_dir=out,
             report_dir=report,
             progress=step,
+            again=again,
         )
         where = None if db is None else db.location
     if as_json:
@@ -165,10 +210,15 @@ def inspect_batch(
     for item in batch.items:
         colour = {"PASS": "green", "FAIL": "red"}.get(item.status, "yellow")
         reason = item.error or "; ".join(item.result.reasons if item.result else [])
+        if item.recorded_before:
+            reason = f"recorded before (inspection {item.row_id}) {reason}".strip()
         view.add_row(item.part_id, f"[{colour}]{item.status}[/]", reason)
     out_console.print(view)
     counts = ", ".join(f"{batch.count(s)} {s}" for s in ("PASS", "FAIL", "ERROR"))
+    before = sum(item.recorded_before for item in batch.items)
     stored = "" if where is None else f"; recorded in {where}"
+    if before:
+        stored += f" ({before} recorded before, not inspected again: --again inspects them)"
     pages = "" if report is None else f"; reports in {report}"
     out_console.print(f"{counts} in {batch.elapsed_s:.1f} s ({batch.workers}){stored}{pages}")
     raise typer.Exit(batch.exit_code)

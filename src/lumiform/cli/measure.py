@@ -125,6 +125,8 @@ def measure(
     from lumiform import io
     from lumiform import measure as lm
 
+    if profile_csv is not None:
+        io.check_output_file(profile_csv, option="--profile-csv")
     hm = io.read_heightmap(heightmap, pixel_size_mm=_pixel_size(pixel_size_um))
     points = None
     if profile is not None:
@@ -187,6 +189,7 @@ def convert(
     """Convert a height map between file formats (chosen by the file endings)."""
     from lumiform import io
 
+    io.check_output_file(target, option="TARGET")
     hm = io.convert(source, target, pixel_size_mm=_pixel_size(pixel_size_um))
     dx, dy = hm.pixel_size_mm
     out_console.print(

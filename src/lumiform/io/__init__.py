@@ -17,7 +17,13 @@ Temporary names start with ``.`` and contain ``.tmp``.
 
 from __future__ import annotations
 
-from lumiform.io._atomic import atomic_file, atomic_folder, atomic_write_bytes
+from lumiform.io._atomic import (
+    atomic_file,
+    atomic_folder,
+    atomic_write_bytes,
+    check_output_file,
+    check_output_folder,
+)
 from lumiform.io.calibration import read_camera_calibration, write_camera_calibration
 from lumiform.io.diligent import DiligentObject, read_diligent
 from lumiform.io.formats import (
@@ -47,7 +53,7 @@ from lumiform.io.previews import (
     write_normals_preview,
 )
 from lumiform.io.profiles import read_profile_csv, write_profile_csv
-from lumiform.io.scan import read_scan, write_scan
+from lumiform.io.scan import read_scan, source_digest, write_scan
 
 __all__ = [
     "PLY_KINDS",
@@ -55,6 +61,8 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
+    "check_output_file",
+    "check_output_folder",
     "convert",
     "read_camera_calibration",
     "read_diligent",
@@ -69,6 +77,7 @@ __all__ = [
     "read_images",
     "read_profile_csv",
     "read_scan",
+    "source_digest",
     "write_calibration_residual_plot",
     "write_camera_calibration",
     "write_gray_preview",

@@ -8,6 +8,13 @@ they finish) and the output folder. An item that fails (an unreadable file, a
 scan that does not reconstruct, a bug) is reported with its error and does not
 stop the others.
 
+A batch is resumable: an input already recorded in the store under the same
+recipe version (the same :func:`lumiform.io.source_digest` and recipe hash,
+whatever its file name) is not inspected again — its stored verdict is
+reported — so a batch killed half-way and run again records each part once.
+``again=True`` inspects those too; the store marks the new rows as
+re-inspections (``repeat_of``), which ``lumiform results summary`` counts once.
+
 Each item runs :func:`lumiform.pipeline.inspect_source`, as ``lumiform
 inspect`` does; :mod:`lumiform.inspect` itself stays pure judgement and reads
 no files.
@@ -18,11 +25,13 @@ no files.
     from lumiform.store import open_store
     with open_store("results.db") as store:
         report = run_batch("scans/", "part.toml", workers=2, store=store)
-    report.exit_code          # 0 all PASS, 1 any FAIL, 2 any error
+    report.exit_code          # 0 all PASS, 1 any FAIL, 2 any input error, 3 any bug
     [(i.part_id, i.status, i.error) for i in report.items]
 
 On a cluster the workers open the same paths as the caller (a shared file
 system), and the recipe's reference is loaded once per worker process. Local
+workers exit as soon as the calling process dies (a ``kill -9`` of the batch
+leaves no worker writing reports). Local
 workers are started by ``forkserver`` (``spawn`` where there is none), never by
 ``fork``, so — as always with those start methods — a script that calls
 :func:`run_batch` with more than one worker must do so under
@@ -44,13 +53,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from lumiform._crash import EXIT_FAIL, EXIT_INPUT, EXIT_INTERNAL, EXIT_OK, crash_report
 from lumiform.errors import InputError, LumiformError
 from lumiform.inspect import (
     InspectionResult,
 )
 from lumiform.io._atomic import atomic_write_bytes, is_temporary_name
 from lumiform.io.formats import HEIGHTMAP_SUFFIXES
-from lumiform.io.scan import SCAN_TOML
+from lumiform.io.scan import SCAN_TOML, source_digest
 from lumiform.pipeline.inspection import inspect_source
 from lumiform.store.files import read_recipe, result_json
 from lumiform.store.sql import Store
@@ -84,7 +94,8 @@ class BatchItem:
     result : InspectionResult or None
         None for an error (without the in-memory maps).
     error : str or None
-        What went wrong, one line.
+        What went wrong, one line (for a bug, the line that names its crash log,
+        as the command line prints it: :func:`lumiform._crash.crash_report`).
     detail : str or None
         The traceback, for an error that is not a lumiform error (a bug).
     elapsed_s : float
@@ -95,6 +106,14 @@ class BatchItem:
         Its result file in the output folder.
     report_path : str or None
         Its HTML report (``run_batch(..., report_dir=)``).
+    internal : bool
+        The error is lumiform's, not the input's: a bug, a worker that died or
+        a result that could not come back (the batch then exits 3).
+    recorded_before : bool
+        Not inspected: the store already held this input under this recipe
+        version (row :attr:`row_id`; its verdict and reasons are the stored ones).
+    repeat_of : int or None
+        Inspected again (``again=True``): the row of its first inspection.
     """
 
     source: str
@@ -107,6 +126,9 @@ class BatchItem:
     row_id: int | None = None
     json_path: str | None = None
     report_path: str | None = None
+    internal: bool = False
+    recorded_before: bool = False
+    repeat_of: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Everything but the result itself (``verdict`` and reasons instead)."""
@@ -120,6 +142,9 @@ class BatchItem:
             "row_id": self.row_id,
             "json_path": self.json_path,
             "report_path": self.report_path,
+            "internal": self.internal,
+            "recorded_before": self.recorded_before,
+            "repeat_of": self.repeat_of,
         }
 
 
@@ -146,10 +171,12 @@ class BatchReport:
 
     @property
     def exit_code(self) -> int:
-        """0 if every item passed, 2 if any errored, else 1."""
+        """3 if any item hit a bug, else 2 if any errored, else 1 if any FAILed, else 0."""
+        if any(item.status == "ERROR" and item.internal for item in self.items):
+            return EXIT_INTERNAL
         if self.count("ERROR"):
-            return 2
-        return 1 if self.count("FAIL") else 0
+            return EXIT_INPUT
+        return EXIT_FAIL if self.count("FAIL") else EXIT_OK
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: counts, exit code and every item."""
@@ -225,14 +252,15 @@ def _inspect_task(source: str, recipe_path: str, report_dir: str | None = None) 
         return BatchItem(
             source, part_id, "ERROR", error=str(err), elapsed_s=time.perf_counter() - start
         )
-    except Exception as err:  # a bug: keep the traceback, go on with the other items
+    except Exception as err:  # a bug: log the traceback, go on with the other items
         return BatchItem(
             source,
             part_id,
             "ERROR",
-            error=f"{type(err).__name__}: {err}",
+            error=crash_report(err, argv=["inspect-batch item", source, recipe_path]),
             detail=traceback.format_exc(),
             elapsed_s=time.perf_counter() - start,
+            internal=True,
         )
     item = BatchItem(
         source,
@@ -269,11 +297,34 @@ _DIED = (
 )
 
 
+def _exit_with_parent() -> None:
+    """In a worker: exit at once when the batch's process dies (killed, crashed).
+
+    A worker otherwise goes on with its item after its parent is gone — writing
+    a report nobody records — until it next asks for work. A daemon thread waits
+    on the parent's sentinel (ready when the parent ends, for ``forkserver`` and
+    ``spawn`` workers alike) and ends the worker; what it was writing stays a
+    temporary that the next run removes (:mod:`lumiform.io._atomic`).
+    """
+    import threading
+    from multiprocessing.connection import wait
+
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        wait([parent.sentinel])
+        os._exit(EXIT_INTERNAL)
+
+    threading.Thread(target=watch, name="lumiform-parent-watch", daemon=True).start()
+
+
 def _round(
     sources: list[str], recipe_path: str, n: int, ctx: Any, task: Task, broken: list[str]
 ) -> Iterator[BatchItem]:
     """One pool of `n` processes over `sources`; the sources a dead worker took go to `broken`."""
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_exit_with_parent)
     try:
         futures: dict[Future[BatchItem], str] = {
             pool.submit(task, source, recipe_path): source for source in sources
@@ -290,6 +341,7 @@ def _round(
                     Path(source).name,
                     "ERROR",
                     error=f"the worker could not return the result ({type(err).__name__}: {err})",
+                    internal=True,
                 )
     finally:  # stopped early (Ctrl-C, the caller gave up): do not start the remaining items
         pool.shutdown(wait=True, cancel_futures=True)
@@ -325,7 +377,7 @@ def _local(
         broken = []
         yield from _round([source], recipe_path, 1, ctx, run, broken)
         if broken:
-            yield BatchItem(source, Path(source).name, "ERROR", error=_DIED)
+            yield BatchItem(source, Path(source).name, "ERROR", error=_DIED, internal=True)
 
 
 def _dask(
@@ -369,14 +421,21 @@ def _dask(
                     Path(source).name,
                     "ERROR",
                     error=f"the cluster could not run the item ({type(err).__name__}: {err})",
+                    internal=True,
                 )
 
 
 # ---------------------------------------------------------------------- the batch
 
 
-def _record(item: BatchItem, store: Store | None, out_dir: Path | None) -> BatchItem:
-    """Store the item's result and write its JSON; a failure here makes it an ERROR."""
+def _record(
+    item: BatchItem, store: Store | None, out_dir: Path | None, digest: str | None = None
+) -> BatchItem:
+    """Store the item's result and write its JSON; a failure here makes it an ERROR.
+
+    An item recorded before (:attr:`BatchItem.recorded_before`) only gets its
+    JSON written; `digest` is the input's :func:`~lumiform.io.source_digest`.
+    """
     result = item.result
     if result is None:
         return item
@@ -385,12 +444,57 @@ def _record(item: BatchItem, store: Store | None, out_dir: Path | None) -> Batch
             target = out_dir / f"{item.part_id}.json"
             atomic_write_bytes(target, (result_json(result) + "\n").encode("utf-8"))
             item = replace(item, json_path=str(target))
-        if store is not None:
-            row = store.add(result, part_id=item.part_id, scan_path=item.source)
-            item = replace(item, row_id=row)
+        if store is not None and not item.recorded_before:
+            row = store.add(
+                result,
+                part_id=item.part_id,
+                scan_path=item.source,
+                report_path=item.report_path,
+                source_digest=digest,
+            )
+            item = replace(item, row_id=row, repeat_of=store.get(row).repeat_of)
     except LumiformError as err:
         return replace(item, status="ERROR", error=f"inspected ({item.status}) but {err}")
     return item
+
+
+def _digests(sources: list[str]) -> dict[str, str]:
+    """:func:`~lumiform.io.source_digest` of each readable input (the others error later)."""
+    out = {}
+    for source in sources:
+        try:
+            out[source] = source_digest(source)
+        except InputError:
+            continue
+    return out
+
+
+def _recorded(
+    sources: list[str], digests: dict[str, str], store: Store, recipe_hash: str
+) -> dict[str, BatchItem]:
+    """The inputs the store already holds under `recipe_hash`, as items (not inspected again)."""
+    out: dict[str, BatchItem] = {}
+    for source in sources:
+        if source not in digests:
+            continue
+        rows = store.query(source_digest=digests[source], recipe_hash=recipe_hash, limit=1)
+        if not rows:
+            continue
+        row = rows[0]
+        try:
+            result = row.result
+        except InputError:  # a damaged stored result: inspect the input again
+            continue
+        out[source] = BatchItem(
+            source,
+            Path(source).name,
+            row.verdict,
+            result=result,
+            row_id=row.id,
+            report_path=row.report_path,
+            recorded_before=True,
+        )
+    return out
 
 
 def _output_folder(folder: str | os.PathLike[str], option: str) -> Path:
@@ -416,6 +520,7 @@ def run_batch(
     out_dir: str | os.PathLike[str] | None = None,
     report_dir: str | os.PathLike[str] | None = None,
     progress: Callable[[BatchItem, int, int], None] | None = None,
+    again: bool = False,
 ) -> BatchReport:
     """Inspect every scan folder and height map in `folder` against `recipe`.
 
@@ -442,11 +547,17 @@ def run_batch(
         that holds its maps (with `scheduler`: a folder every worker can write).
     progress : callable, optional
         ``progress(item, done, total)`` after each item (in this process).
+    again : bool
+        Inspect inputs the store already holds under this recipe version too
+        (recorded as re-inspections, ``repeat_of`` their first row); by default
+        they are reported from the store and not inspected (a killed batch run
+        again resumes where it stopped).
 
     Returns
     -------
     BatchReport
-        ``.exit_code``: 0 all PASS, 1 any FAIL, 2 any error.
+        ``.exit_code``: 0 all PASS, 1 any FAIL, 2 any input error, 3 any internal
+        error (a bug, or a worker that died).
 
     Raises
     ------
@@ -484,22 +595,30 @@ def run_batch(
     out = None if out_dir is None else _output_folder(out_dir, "--out")
     pages = None if report_dir is None else str(_output_folder(report_dir, "--report").resolve())
     start = time.perf_counter()
+    digests = _digests(sources) if store is not None else {}
+    done: dict[str, BatchItem] = {}
+    if store is not None and not again:
+        for source, item in _recorded(sources, digests, store, rec.content_hash).items():
+            done[source] = _record(item, store, out)
+            if progress is not None:
+                progress(done[source], len(done), len(sources))
+    todo = [s for s in sources if s not in done]
     if scheduler is not None:
         where = f"dask {scheduler}"
-        stream = _dask(sources, str(recipe_path), scheduler, pages)
+        stream = _dask(todo, str(recipe_path), scheduler, pages) if todo else iter(())
     else:
-        n = min(int(workers or os.cpu_count() or 1), len(sources))
+        n = max(1, min(int(workers or os.cpu_count() or 1), len(todo)))
         where = "in process" if n == 1 else f"{n} processes"
         task = None if pages is None else functools.partial(_inspect_task, report_dir=pages)
-        stream = _local(sources, str(recipe_path), n, task=task)
-    done: dict[str, BatchItem] = {}
+        stream = _local(todo, str(recipe_path), n, task=task)
     for item in stream:
-        item = _record(item, store, out)
+        item = _record(item, store, out, digests.get(item.source))
         done[item.source] = item
         if progress is not None:
             progress(item, len(done), len(sources))
     items = tuple(
-        done.get(s) or BatchItem(s, Path(s).name, "ERROR", error="no result came back")
+        done.get(s)
+        or BatchItem(s, Path(s).name, "ERROR", error="no result came back", internal=True)
         for s in sources
     )
     report = BatchReport(items=items, elapsed_s=time.perf_counter() - start, workers=where)

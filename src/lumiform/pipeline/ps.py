@@ -26,6 +26,7 @@ from lumiform.measure import PartDimensions, Plane
 from lumiform.photometric.lightmodel import PointLights
 from lumiform.pipeline import ps_near
 from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
+from lumiform.pipeline.plausibility import check_exposure, check_lambertian_fit
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
@@ -165,7 +166,9 @@ def reconstruct_ps(
         No light calibration, or no pixel size (naming the ``lumiform calibrate``
         command that makes it).
     InputError
-        Bad images (see :func:`lumiform.photometric.solve`).
+        Bad images (see :func:`lumiform.photometric.solve`): dark, saturated or
+        repeated frames, or images that do not fit the lights
+        (:mod:`lumiform.pipeline.plausibility`).
     """
     if scan.modality not in ("", "photometric_stereo"):
         raise InputError(
@@ -184,6 +187,7 @@ def reconstruct_ps(
     size: tuple[float, float] = given
     check_choice(method, photometric.METHODS, "method")
     check_choice(integration, integrate.METHODS, "integration")
+    _check_images(scan)
     if near_light is None:
         near_light = light_dirs is None and ps_near.has_near_calibration(scan)
     if near_light and light_dirs is not None:
@@ -210,6 +214,7 @@ def reconstruct_ps(
         dirs, source = light_directions(scan)
     progress(f"solving photometric stereo ({method})")
     result = photometric.solve(scan.images, dirs, method=method)
+    check_lambertian_fit(result, scan.images)
     progress(f"integrating normals ({integration})")
     z = integrate.integrate_normals(
         result.normals, mask=result.valid, method=integration, spacing=size
@@ -235,6 +240,14 @@ def reconstruct_ps(
     if known_height_mm is None and z_scale != 1.0:
         heightmap = heightmap.with_z(heightmap.z_mm * z_scale, z_scale=z_scale)
     return PsReconstruction(heightmap, result, dirs, source, plane)
+
+
+def _check_images(scan: Scan) -> None:
+    """Dark, saturated or repeated part and chrome-sphere images (pipeline.plausibility)."""
+    check_exposure(scan, "part", what="part image")
+    for role in sorted(scan.frames):
+        if role == "chrome_sphere" or role.startswith("chrome_sphere_"):
+            check_exposure(scan, role, what="chrome-sphere image", bright_percentile=100.0)
 
 
 def _finish(

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from lumiform import io as lio
-from lumiform._checks import check_choice
+from lumiform._checks import check_choice, check_memory, check_seed
 from lumiform.calibrate.colorring import calibrate_ring, calibrate_sectors
 from lumiform.colorring.calibration import RingCalibration
 from lumiform.colorring.model import ColorRingRig
@@ -29,6 +29,7 @@ from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
 from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
+from lumiform.pipeline.plausibility import check_exposure
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
     BAYER_CROSSTALK,
@@ -101,10 +102,14 @@ def simulate_ring_scan(
     """
     check_choice(mode, MODES, "mode")
     check_choice(crosstalk, ("bayer", "3ccd"), "crosstalk")
+    check_seed(seed)
     obj = ring_part(part)
     H, W = (int(v) for v in shape)
     if H < 8 or W < 8:
         raise InputError(f"`shape` must be at least 8 x 8 pixels; got {shape!r}.")
+    check_memory(  # about 300 bytes per pixel at the peak (measured)
+        300.0 * H * W, f"simulating a {W} x {H} px ring scan", "give a smaller image size"
+    )
     px = (_FIELD_MM[0] / W, _FIELD_MM[1] / H)
     cam = OrthographicCamera(W, H, px, bit_depth=16)
     mix = BAYER_CROSSTALK if crosstalk == "bayer" else None
@@ -264,6 +269,9 @@ def reconstruct_ring_scan(
         raise missing_calibration(
             scan, "reference_plane", also=" and scan.toml [camera] has no pixel_size_mm"
         )
+    for role in ("part", "flat_target", "sphere"):
+        if role in scan.frames:
+            check_exposure(scan, role, what=f"{role.replace('_', ' ')} image")
     image = _frame(scan, "part", "the part")
     info: dict[str, Any] = {"modality": scan.modality}
     if scan.modality == "color_sectors":

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lumiform._checks import check_positive
+from lumiform._checks import check_memory, check_positive, check_seed
 from lumiform._grid import grid_mm
 from lumiform._horizon import emitter_visibility, horizon_slopes
 from lumiform.errors import InputError
@@ -434,7 +434,13 @@ def simulate_ps_scan(
     rig = rig or PhotometricRig()
     if near_light_calibration is None:
         near_light_calibration = rig.ring.mode == "near"
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
+    cam = rig.camera
+    check_memory(  # about 250 bytes per rendered sub-pixel at the peak (measured)
+        250.0 * rig.supersample**2 * cam.width_px * cam.height_px,
+        f"simulating a {cam.width_px} x {cam.height_px} px scan (supersample {rig.supersample})",
+        "simulate a smaller camera or a lower supersample",
+    )
     part_obj = get_part(part)
     images = render_photometric(part_obj, rig, rng)
     sphere = render_chrome_sphere(rig, rng)

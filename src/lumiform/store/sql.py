@@ -26,6 +26,13 @@ transaction, its rows keeping NULL there)::
     run_id            TEXT   -- the `lumiform run` that made the row
     run_kind          TEXT   -- "production" or "repeatability"
 
+and, from schema 3 on (re-inspections, :data:`REPEAT_COLUMNS`; migrated the
+same way)::
+
+    source_digest  TEXT     -- lumiform.io.source_digest of the inspected input
+    repeat_of      INTEGER  -- a re-inspection: id of the first row with the same
+                            -- source_digest and recipe_hash (NULL for a first one)
+
 with indexes on ``recipe_hash``, ``verdict`` and ``time``. Every write is one
 transaction: an exception, a crash or a lost connection in the middle of
 :meth:`Store.add_many` leaves none of its rows, and the rows committed before
@@ -37,6 +44,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -55,7 +63,7 @@ APPLICATION_ID = 0x4C465253
 
 
 #: Version of the schema written by this module (``PRAGMA user_version`` in SQLite).
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 _SCHEMA = f"""
@@ -100,19 +108,28 @@ _BASE_COLUMNS = (
     "id, time, part_id, recipe_name, recipe_hash, verdict, result, scan_path, report_path"
 )
 
-_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(STATION_COLUMNS)
+#: The columns added by schema 3 (re-inspections).
+REPEAT_COLUMNS = ("source_digest", "repeat_of")
 
-#: The columns of a schema-1 store opened read-only (not migrated): station fields NULL.
-_LEGACY_COLUMNS = _BASE_COLUMNS + ", " + ", ".join(f"NULL AS {c}" for c in STATION_COLUMNS)
+_COLUMNS = ", ".join((_BASE_COLUMNS, *STATION_COLUMNS, *REPEAT_COLUMNS))
 
 
+def _columns_of(version: int) -> str:
+    """The columns of a store of schema `version` open read-only (later ones read as NULL)."""
+    station = STATION_COLUMNS if version >= 2 else tuple(f"NULL AS {c}" for c in STATION_COLUMNS)
+    repeat = REPEAT_COLUMNS if version >= 3 else tuple(f"NULL AS {c}" for c in REPEAT_COLUMNS)
+    return ", ".join((_BASE_COLUMNS, *station, *repeat))
+
+
+# repeat_of is looked up in the same statement, so inside the write's transaction: two
+# rows of one add_many with the same input see each other
 _INSERT = (
     "INSERT INTO inspections (time, part_id, recipe_name, recipe_hash, "
     "verdict, result, scan_path, report_path, "
-    + ", ".join(STATION_COLUMNS)
+    + ", ".join((*STATION_COLUMNS, *REPEAT_COLUMNS))
     + ") VALUES ("
-    + ", ".join("?" * (8 + len(STATION_COLUMNS)))
-    + ")"
+    + ", ".join("?" * (9 + len(STATION_COLUMNS)))
+    + ", (SELECT MIN(id) FROM inspections WHERE source_digest = ? AND recipe_hash = ?))"
 )
 
 
@@ -123,7 +140,9 @@ def migration_statements(from_version: int, /) -> list[str]:
     --------
     >>> migration_statements(1)[0]
     'ALTER TABLE inspections ADD COLUMN serial TEXT'
-    >>> migration_statements(2)
+    >>> migration_statements(2)[0]
+    'ALTER TABLE inspections ADD COLUMN source_digest TEXT'
+    >>> migration_statements(3)
     []
     """
     out: list[str] = []
@@ -131,10 +150,21 @@ def migration_statements(from_version: int, /) -> list[str]:
         out += [f"ALTER TABLE inspections ADD COLUMN {c} TEXT" for c in STATION_COLUMNS]
         out.append("CREATE INDEX IF NOT EXISTS inspections_run_id ON inspections (run_id)")
         out.append("CREATE INDEX IF NOT EXISTS inspections_serial ON inspections (serial)")
+    if from_version < 3:
+        out += [
+            "ALTER TABLE inspections ADD COLUMN source_digest TEXT",
+            "ALTER TABLE inspections ADD COLUMN repeat_of INTEGER",
+            "CREATE INDEX IF NOT EXISTS inspections_source "
+            "ON inspections (source_digest, recipe_hash)",
+        ]
     return out
 
 
-_FIELDS = frozenset({"part_id", "time", "scan_path", "report_path", *STATION_COLUMNS})
+_FIELDS = frozenset(
+    {"part_id", "time", "scan_path", "report_path", "source_digest", *STATION_COLUMNS}
+)
+
+_DIGEST = re.compile(r"^sha256:[0-9a-f]{64}$")
 
 
 @dataclass(frozen=True)
@@ -154,6 +184,12 @@ class StoredInspection:
         The station's record (schema 2; None in rows stored before).
     rig_calibration, timings : str or None
         JSON text; :attr:`calibration_hashes` and :attr:`timing` parse them.
+    source_digest : str or None
+        :func:`lumiform.io.source_digest` of the inspected input (schema 3; None
+        in rows stored before, or when none was given).
+    repeat_of : int or None
+        A re-inspection of the same input under the same recipe version: the
+        id of its first inspection (None for a first inspection).
     """
 
     id: int
@@ -174,6 +210,8 @@ class StoredInspection:
     timings: str | None = None
     run_id: str | None = None
     run_kind: str | None = None
+    source_digest: str | None = None
+    repeat_of: int | None = None
 
     @property
     def calibration_hashes(self) -> dict[str, str]:
@@ -188,7 +226,7 @@ class StoredInspection:
     @property
     def result(self) -> InspectionResult:
         """The stored :class:`~lumiform.inspect.InspectionResult` (without the maps)."""
-        return InspectionResult.from_dict(self.payload)
+        return InspectionResult.from_dict(self.payload, source=f"stored inspection {self.id}")
 
     @property
     def payload(self) -> dict[str, Any]:
@@ -222,6 +260,8 @@ class StoredInspection:
             **{c: getattr(self, c) for c in STATION_COLUMNS if c not in _JSON_FIELDS},
             "rig_calibration": self.calibration_hashes,
             "timings": self.timing,
+            "source_digest": self.source_digest,
+            "repeat_of": self.repeat_of,
             "result": self.payload,
         }
 
@@ -251,6 +291,7 @@ class Store(Protocol):
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
         station: Mapping[str, Any] | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id."""
         ...
@@ -270,6 +311,7 @@ class Store(Protocol):
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        source_digest: str | None = None,
     ) -> list[StoredInspection]:
         """Rows matching every given filter, oldest first."""
         ...
@@ -282,6 +324,7 @@ class Store(Protocol):
         part_id: str | None = None,
         since: datetime | str | None = None,
         until: datetime | str | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Number of rows matching the filters."""
         ...
@@ -354,6 +397,12 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
     if not isinstance(part_id, str):
         raise InputError(f"`part_id` must be text; got {part_id!r}.")
     paths = [fields.get(k) for k in ("scan_path", "report_path")]
+    digest = fields.get("source_digest")
+    if digest is not None and not (isinstance(digest, str) and _DIGEST.match(digest)):
+        raise InputError(
+            f"`source_digest` must be 'sha256:' and 64 hex digits "
+            f"(lumiform.io.source_digest); got {digest!r}."
+        )
     return (
         _utc_text(fields.get("time"), "time"),
         part_id,
@@ -363,6 +412,9 @@ def _row(result: InspectionResult, fields: Mapping[str, Any]) -> tuple[Any, ...]
         result_json(result),
         *(None if v is None else os.fspath(v) for v in paths),
         *_station_values(fields),
+        digest,
+        digest,
+        result.recipe_hash,
     )
 
 
@@ -377,11 +429,13 @@ class _SQLStore:
     location: str
     readonly: bool
     _placeholder = "?"
-    _legacy = False  # a schema-1 store open read-only: station fields read as NULL
+    #: The schema of an older store open read-only (not migrated; later columns read as
+    #: NULL), or None.
+    _legacy: int | None = None
 
     @property
     def _columns(self) -> str:
-        return _LEGACY_COLUMNS if self._legacy else _COLUMNS
+        return _COLUMNS if self._legacy is None else _columns_of(self._legacy)
 
     # ------------------------------------------------------------------ backend hooks
 
@@ -427,12 +481,16 @@ class _SQLStore:
         scan_path: str | os.PathLike[str] | None = None,
         report_path: str | os.PathLike[str] | None = None,
         station: Mapping[str, Any] | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Record one result in its own transaction; returns the new row id.
 
         `station` holds the station's record fields (:data:`STATION_COLUMNS`:
         serial, rig_name, rig_calibration, software_version, host, operator,
-        timings, run_id, run_kind).
+        timings, run_id, run_kind). `source_digest`
+        (:func:`lumiform.io.source_digest` of the inspected input) marks a
+        re-inspection: a row whose input and recipe hash the store already
+        holds gets ``repeat_of`` = the first such row's id.
         """
         (row_id,) = self.add_many(
             [
@@ -443,6 +501,7 @@ class _SQLStore:
                         "time": time,
                         "scan_path": scan_path,
                         "report_path": report_path,
+                        "source_digest": source_digest,
                         **dict(station or {}),
                     },
                 )
@@ -489,8 +548,15 @@ class _SQLStore:
         part_id: str | None,
         since: datetime | str | None,
         until: datetime | str | None,
+        source_digest: str | None = None,
     ) -> tuple[str, list[Any]]:
         where, args = [], []
+        if source_digest is not None:
+            if self._legacy is not None and self._legacy < 3:  # no input digests recorded
+                where.append("1 = 0")
+            else:
+                where.append("source_digest = ?")
+                args.append(source_digest)
         if recipe_hash is not None:
             where.append("recipe_hash = ?")
             args.append(recipe_hash)
@@ -523,10 +589,13 @@ class _SQLStore:
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        source_digest: str | None = None,
     ) -> list[StoredInspection]:
         """Rows matching every given filter, oldest first.
 
-        `since` is inclusive and `until` exclusive; naive datetimes are UTC.
+        `since` is inclusive and `until` exclusive; naive datetimes are UTC;
+        `source_digest` selects the inspections of one input
+        (:func:`lumiform.io.source_digest`).
         """
         sql, args = self._select(
             self._columns,
@@ -535,6 +604,7 @@ class _SQLStore:
             part_id=part_id,
             since=since,
             until=until,
+            source_digest=source_digest,
         )
         sql += " ORDER BY time, id"
         if limit is not None:
@@ -551,6 +621,7 @@ class _SQLStore:
         part_id: str | None = None,
         since: datetime | str | None = None,
         until: datetime | str | None = None,
+        source_digest: str | None = None,
     ) -> int:
         """Number of rows matching the filters (see :meth:`query`)."""
         sql, args = self._select(
@@ -560,6 +631,7 @@ class _SQLStore:
             part_id=part_id,
             since=since,
             until=until,
+            source_digest=source_digest,
         )
         return int(self._fetch(sql, args)[0][0])
 
@@ -631,6 +703,7 @@ class _SQLStore:
                         "part_id": row.part_id,
                         "scan_path": row.scan_path,
                         "report_path": row.report_path,
+                        "source_digest": row.source_digest,
                     },
                 )
                 for row, new in out
