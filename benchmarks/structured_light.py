@@ -25,7 +25,8 @@ Targets (issue 4): mean |error| < 0.5 mm averaged over −500…+600 mm, sphere 
 ours; OpenCV's decoder is for a camera pair, so it is given the one camera twice and
 its time is also shown halved). Medians of repeats; the machine is shared by other
 jobs, so the ratios measured in the same run are the meaningful numbers. Targets:
-seed decode + height < 100 ms and >= 10× faster than OpenCV's phase pipeline.
+seed decode + height < 100 ms and >= 10× faster than OpenCV's phase pipeline; Gray-code
+decode of 40 frames (10 column and 10 row bits with inverses) <= 100 ms (issue 19).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ PLANE_TARGET_MM = 0.5
 SPHERE_TARGET_MM = 0.15
 SPEED_TARGET_MS = 100.0
 SPEED_RATIO_TARGET = 10.0
+GRAY_TARGET_MS = 100.0
 FS12 = 4095
 console = Console(width=130)
 
@@ -267,7 +269,13 @@ def speed() -> bool:
         f"OpenCV / ours = {ratio_alt:.1f}× (target ≥ {SPEED_RATIO_TARGET:.0f}) → "
         f"{'PASS' if ratio_alt >= SPEED_RATIO_TARGET else 'FAIL'}"
     )
-    return ok_time and ok_ratio
+    ok_gray = t_gray <= GRAY_TARGET_MS
+    console.print(
+        f"Gray code decode of 40 frames {t_gray:.1f} ms (target <= {GRAY_TARGET_MS:.0f}) → "
+        f"{'PASS' if ok_gray else 'FAIL'}; OpenCV GrayCodePattern.decode (halved) "
+        f"{t_cv_gray / 2:.1f} ms"
+    )
+    return ok_time and ok_ratio and ok_gray
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ import numpy as np
 
 __all__ = [
     "finish_rows",
+    "gray_rows",
     "height_reference_plane",
     "row_jump_flags",
     "seam_jump_flags",
@@ -696,3 +697,112 @@ def height_reference_plane(
                 out[r, c] = s * (L - t) / den
             else:
                 out[r, c] = np.nan
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def gray_rows(
+    arr,
+    pairs,
+    axis_bits,
+    extents,
+    full_scale,
+    dark_level,
+    min_modulation,
+    coord,
+    code,
+    modulation,
+    average,
+    valid,
+    saturated,
+    dark,
+):  # pragma: no cover - compiled
+    """Decode Gray-code captures row by row; results written into the output arrays.
+
+    `pairs` ``(n_pairs, 2)`` holds the capture indices of each pattern and its
+    inverse, axis after axis (`axis_bits` pairs each), most significant bit
+    first. Per pixel and axis: the bits ``pattern > inverse`` (Gray to binary
+    by a running XOR), the smallest and second-smallest ``|pattern − inverse|``
+    (the second-smallest, or the smallest for a 1-bit axis, is the axis'
+    contrast; the contrast of the pixel is the least over the axes, its
+    modulation half that). A pixel is saturated when a pattern and its inverse
+    both reach `full_scale`, dark when no frame reaches `dark_level`, valid
+    when neither, its modulation is at least `min_modulation` and every
+    coordinate is below its axis' extent. Values are
+    compared in float32, as the frames' float32 copies would be; the average
+    sums in float64. Rows run in blocks (one per parallel task) sharing
+    scratch rows, so the loops over a row vectorise.
+    """
+    n_rows = arr.shape[1]
+    n = arr.shape[2]
+    n_axes = axis_bits.shape[0]
+    n_frames = 2.0 * pairs.shape[0]
+    fs = np.float32(full_scale)
+    n_blocks = min(n_rows, 64)
+    for blk in numba.prange(n_blocks):
+        low1 = np.empty(n, np.float32)
+        low2 = np.empty(n, np.float32)
+        peak = np.empty(n, np.float32)
+        lowmax = np.empty(n, np.float32)
+        contrast = np.empty(n, np.float32)
+        total = np.empty(n, np.float64)
+        binary = np.empty(n, np.int32)
+        value = np.empty(n, np.int32)
+        ok = np.empty(n, np.bool_)
+        for r in range(blk * n_rows // n_blocks, (blk + 1) * n_rows // n_blocks):
+            for c in range(n):
+                peak[c] = 0.0
+                lowmax[c] = -np.inf
+                contrast[c] = np.inf
+                total[c] = 0.0
+                ok[c] = True
+            k = 0
+            for a in range(n_axes):
+                nb = axis_bits[a]
+                for c in range(n):
+                    low1[c] = np.inf
+                    low2[c] = np.inf
+                    binary[c] = 0
+                    value[c] = 0
+                for j in range(nb):
+                    shift = nb - 1 - j
+                    pos = arr[pairs[k, 0], r]
+                    neg = arr[pairs[k, 1], r]
+                    k += 1
+                    for c in range(n):
+                        p = np.float32(pos[c])
+                        q = np.float32(neg[c])
+                        hi = max(p, q)
+                        lo = min(p, q)
+                        d = hi - lo
+                        peak[c] = max(peak[c], hi)
+                        lowmax[c] = max(lowmax[c], lo)
+                        total[c] += p
+                        total[c] += q
+                        l1 = low1[c]
+                        low2[c] = min(low2[c], max(l1, d))
+                        low1[c] = min(l1, d)
+                        b = binary[c] ^ (1 if p > q else 0)
+                        binary[c] = b
+                        value[c] |= b << shift
+                ext = extents[a]
+                for c in range(n):
+                    weak = low2[c] if nb > 1 else low1[c]
+                    contrast[c] = min(contrast[c], weak)
+                    code[a, r, c] = value[c]
+                    ok[c] = ok[c] and value[c] < ext
+            for c in range(n):
+                sat = lowmax[c] >= fs
+                dk = peak[c] < dark_level
+                mod = np.float32(0.5) * contrast[c]
+                saturated[r, c] = sat
+                dark[r, c] = dk
+                valid[r, c] = ok[c] and not sat and not dk and mod >= min_modulation
+                modulation[r, c] = mod
+                average[r, c] = total[c] / n_frames
+            for a in range(n_axes):
+                for c in range(n):
+                    if valid[r, c]:
+                        coord[a, r, c] = code[a, r, c]
+                    else:
+                        coord[a, r, c] = np.nan
+                        code[a, r, c] = -1

@@ -18,7 +18,9 @@ One entry point, :func:`decode`, dispatched on ``patterns.scheme``:
     but one of each axis have ``|pattern − inverse|`` above the threshold: the
     one weak bit is the bit whose edge the pixel sees, and neighbouring Gray
     codes differ in it only (so the pixel is off by one at most), where
-    OpenCV rejects the pixel.
+    OpenCV rejects the pixel. One compiled pass over the rows
+    (:func:`lumiform.structured._kernels.gray_rows`, two threads) reads each
+    frame once.
 ``"phase"``
     N-step phase per period, then temporal unwrapping
     (:func:`~lumiform.structured.unwrap.unwrap_temporal`).
@@ -329,57 +331,47 @@ def _decode_seed(
 def _decode_gray(
     arr: np.ndarray, ps: PatternSet, full_scale: float, min_mod: float, dark_thr: float
 ) -> dict[str, Any]:
-    shape = arr.shape[1:]
-    peak = np.zeros(shape, np.float32)
-    total = np.zeros(shape, np.float64)
-    contrast = np.full(shape, np.inf, np.float32)
-    saturated = np.zeros(shape, bool)
-    coords = []
-    for a, ax in enumerate(ps.axis):
-        value = np.zeros(shape, np.int64)
-        binary = np.zeros(shape, np.int64)
-        # Smallest and second-smallest |pattern − inverse| of this axis: a pixel on
-        # the edge of one bit has that bit ambiguous, but neighbouring Gray codes
-        # differ in that bit only, so the decoded pixel is off by one at most.
-        # Two weak bits mean too little light: invalid.
-        low1 = np.full(shape, np.inf, np.float32)
-        low2 = np.full(shape, np.inf, np.float32)
-        for b in range(ps.bits[a] - 1, -1, -1):
-            pos = _f32(arr[ps.index(f"gray_{ax}{b}")])
-            neg = _f32(arr[ps.index(f"gray_{ax}{b}_inv")])
-            np.maximum(peak, np.maximum(pos, neg), out=peak)
-            total += pos
-            total += neg
-            c = np.abs(pos - neg)
-            low2 = np.minimum(low2, np.maximum(low1, c))
-            low1 = np.minimum(low1, c)
-            saturated |= (pos >= full_scale) & (neg >= full_scale)
-            binary ^= (pos > neg).astype(np.int64)  # binary bit = XOR of Gray bits so far
-            value |= binary << b
-        np.minimum(contrast, low2 if ps.bits[a] > 1 else low1, out=contrast)
-        coords.append(value)
-    modulation = 0.5 * contrast
-    dark = peak < dark_thr * full_scale
-    ok = ~saturated & ~dark & (modulation >= min_mod * full_scale)
-    for a, ax in enumerate(ps.axis):
-        ok &= coords[a] < ps.extent_px(ax)
-    stack = np.stack(coords)
-    coord = np.where(ok, stack.astype(np.float64), np.nan)
-    code = np.where(ok, stack, -1)
-    n_frames = 2 * sum(ps.bits)
-    return {
-        "coord": coord[0] if len(ps.axis) == 1 else coord,
-        "code": code[0] if len(ps.axis) == 1 else code,
-        "wrapped": None,
-        "phase": None,
-        "modulation": modulation.astype(np.float64),
-        "average": total / n_frames,
-        "valid": ok,
-        "saturated": saturated,
-        "dark": dark,
-        "boundaries": None,
-        "hazard": None,
+    # one compiled pass over the rows (lumiform.structured._kernels.gray_rows)
+    if arr.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+        arr = arr.astype(np.float32)
+    n_axes = len(ps.axis)
+    shape = (n_axes, *arr.shape[1:])
+    pairs = np.array(
+        [
+            (ps.index(f"gray_{ax}{b}"), ps.index(f"gray_{ax}{b}_inv"))
+            for a, ax in enumerate(ps.axis)
+            for b in range(ps.bits[a] - 1, -1, -1)
+        ],
+        dtype=np.int64,
+    )
+    out = {
+        "coord": np.empty(shape, np.float64),
+        "code": np.empty(shape, np.int32),
+        "modulation": np.empty(shape[1:], np.float64),
+        "average": np.empty(shape[1:], np.float64),
+        "valid": np.empty(shape[1:], bool),
+        "saturated": np.empty(shape[1:], bool),
+        "dark": np.empty(shape[1:], bool),
     }
+    _kernels.gray_rows(
+        arr,
+        pairs,
+        np.array(ps.bits, dtype=np.int64),
+        np.array([ps.extent_px(ax) for ax in ps.axis], dtype=np.int64),
+        np.float32(full_scale),
+        np.float32(dark_thr * full_scale),
+        np.float32(min_mod * full_scale),
+        out["coord"],
+        out["code"],
+        out["modulation"],
+        out["average"],
+        out["valid"],
+        out["saturated"],
+        out["dark"],
+    )
+    if n_axes == 1:
+        out["coord"], out["code"] = out["coord"][0], out["code"][0]
+    return {**out, "wrapped": None, "phase": None, "boundaries": None, "hazard": None}
 
 
 def _decode_phase(
@@ -585,7 +577,7 @@ def decode(
             f"modulation below {min_mod:g} of full scale {fs:g}. Check the exposure, the "
             "projector and the frame order."
         )
-    if scheme == "seed" and raw_saturated is None:  # the kernel already marked them
+    if scheme in ("seed", "gray") and raw_saturated is None:  # the kernel marked them
         coord, code, phase = out["coord"], out["code"], out["phase"]
     else:
         coord = np.where(valid, out["coord"], np.nan)
