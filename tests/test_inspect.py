@@ -235,7 +235,7 @@ def test_alignment_identity_unbiased_and_resampling_exact():
 
 
 def test_plane_leveling_on_a_subsample_matches_the_full_fit():
-    from lumiform.inspect import _level
+    from lumiform.inspect.inspection import _level
     from lumiform.measure import level_plane
 
     hm = _moved(LSHAPE, LPX, 0.0, (0.3, 0.2), 0.4, (0.003, -0.002), 0.005, seed=5)

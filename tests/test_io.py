@@ -491,7 +491,7 @@ def test_write_scan_does_not_modify_input(tmp_path):
 def test_write_scan_exists_and_overwrite(tmp_path):
     target = tmp_path / "s"
     write_scan(_scan(k_part=5), target)
-    with pytest.raises(InputError, match=r"s already exists\. Pass overwrite=True.*--overwrite"):
+    with pytest.raises(InputError, match=r"s already exists: replace it with --overwrite"):
         write_scan(_scan(), target)
     assert read_scan(target).images.shape[0] == 5
     new = Scan({"part": np.full((2, 3, 3), 7, np.uint8)}, {"modality": "color_ring"})

@@ -8,13 +8,7 @@ it and decide pass or fail. Submodules are imported on first use, so
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
-
-try:
-    __version__ = version("lumiform")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0+unknown"
 
 _SUBMODULES = (
     "acquire",
@@ -44,7 +38,21 @@ _MOVED = {
 __all__ = ["__version__", *_SUBMODULES]
 
 
+def _version() -> str:
+    # importlib.metadata costs a tenth of a second: read on first use, not at import
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("lumiform")
+    except PackageNotFoundError:  # running from a source tree that was not installed
+        return "0+unknown"
+
+
 def __getattr__(name: str) -> Any:
+    if name == "__version__":
+        value = _version()
+        globals()["__version__"] = value
+        return value
     if name in _SUBMODULES:
         return importlib.import_module(f"lumiform.{name}")
     if name in _MOVED:

@@ -10,13 +10,13 @@ writes the scan folder only when every frame passed, and
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 from lumiform.acquire.rig import CaptureSettings, Rig, open_rig
 from lumiform.acquire.rig_config import load_rig
 from lumiform.acquire.sequencer import CaptureResult, Present, Progress, _quiet, capture_ps
 from lumiform.acquire.sequences import capture_ring, capture_sl
 from lumiform.errors import InputError
+from lumiform.io._atomic import check_new_path
 from lumiform.io.scan import write_scan
 
 __all__ = ["capture", "capture_from_rig_file", "capture_scan"]
@@ -72,12 +72,7 @@ def capture_scan(
     InputError
         `out` exists and `overwrite` is False, or it cannot be written.
     """
-    target = Path(out)
-    if target.exists() and not overwrite:
-        raise InputError(
-            f"{target} already exists. Pass overwrite=True (on the command line: --overwrite) "
-            "to replace it, or choose another path."
-        )
+    target = check_new_path(out, overwrite=overwrite)
     result = capture(rig, settings=settings, present_target=present_target, progress=progress)
     progress(f"writing {target}")
     path = write_scan(result.scan, target, overwrite=overwrite)

@@ -16,61 +16,6 @@ rings; each channel's gray value depends on the local tilt and height.
 Calibrating the ring from captures is :mod:`lumiform.calibrate.colorring`.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-from lumiform.colorring.calibration import RingCalibration
-from lumiform.colorring.height import height_from_tilt
-from lumiform.colorring.model import (
-    MODELS,
-    RING_NODES,
-    ColorRingRig,
-    Conditioning,
-    conditioning,
-    forward_model,
-    model_jacobian,
-)
-from lumiform.colorring.reconstruct import (
-    SOLVERS,
-    RingReconstruction,
-    part_footprint,
-    reconstruct_ring,
-)
-from lumiform.colorring.sectors import (
-    SectorCalibration,
-    SectorResult,
-    reconstruct_sectors,
-    solve_sectors,
-)
-from lumiform.colorring.solvers import ColorRingResult, segment_regions, solve_fast, solve_pixel
-from lumiform.colorring.table import RingTable, build_ring_table, invert_table
-from lumiform.colorring.thinlens import focal_length_mm, focus_height_mm, magnification
-
-__all__ = [
-    "MODELS",
-    "RING_NODES",
-    "SOLVERS",
-    "ColorRingResult",
-    "ColorRingRig",
-    "Conditioning",
-    "RingCalibration",
-    "RingReconstruction",
-    "RingTable",
-    "SectorCalibration",
-    "SectorResult",
-    "build_ring_table",
-    "conditioning",
-    "focal_length_mm",
-    "focus_height_mm",
-    "forward_model",
-    "height_from_tilt",
-    "invert_table",
-    "magnification",
-    "model_jacobian",
-    "part_footprint",
-    "reconstruct_ring",
-    "reconstruct_sectors",
-    "segment_regions",
-    "solve_fast",
-    "solve_pixel",
-    "solve_sectors",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -27,6 +27,7 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
+    "check_new_path",
     "is_temporary_name",
     "temporary_leftovers",
 ]
@@ -219,9 +220,33 @@ def _fsync_tree(folder: Path) -> None:
 
 def _exists_error(target: Path) -> InputError:
     return InputError(
-        f"{target} already exists. Pass overwrite=True (on the command line: --overwrite) "
-        "to replace it, or choose another path."
+        f"{target} already exists: replace it with --overwrite, or choose another path."
     )
+
+
+def check_new_path(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+    """Refuse an output path that exists unless `overwrite` (before any work is done).
+
+    The writers refuse it too (:func:`atomic_folder`, :func:`atomic_file`);
+    this check lets a long job (a simulation, a capture) fail at once instead
+    of at its end.
+
+    Raises
+    ------
+    InputError
+        `path` exists and `overwrite` is False.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     check_new_path(Path(d) / "new").name
+    'new'
+    """
+    target = Path(path)
+    if not overwrite and (target.exists() or target.is_symlink()):
+        raise _exists_error(target)
+    return target
 
 
 @contextlib.contextmanager

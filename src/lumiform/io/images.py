@@ -17,7 +17,6 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from lumiform._checks import shape_str
@@ -102,6 +101,8 @@ def _decode(data: bytes, path: str | os.PathLike[str]) -> np.ndarray:
     if p.suffix.lower() == ".tga":
         image = _decode_tga(data, p)
     else:
+        import cv2  # on first use: OpenCV costs a quarter of a second to import
+
         buffer = np.frombuffer(data, dtype=np.uint8)
         decoded: np.ndarray | None
         try:
@@ -303,6 +304,8 @@ def _encode(image: np.ndarray, suffix: str, name: str = "image") -> bytes:
         raise InputError(
             f"`{name}` must have shape (H, W) or (H, W, 3); got {shape_str(arr.shape)}."
         )
+    import cv2  # on first use: OpenCV costs a quarter of a second to import
+
     bgr = arr if arr.ndim == 2 else np.ascontiguousarray(arr[:, :, ::-1])
     try:
         ok, buffer = cv2.imencode(suffix, bgr)

@@ -10,29 +10,6 @@
 Normal integration, shared with the colour ring, is :mod:`lumiform.integrate`.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-from lumiform.photometric.nearlight import (
-    NearLightResult,
-    check_led_model,
-    check_light_positions,
-    led_factors,
-    solve_near,
-)
-from lumiform.photometric.shadows import ShadowHeights, heights_from_shadows
-from lumiform.photometric.solvers import METHODS, check_light_geometry, solve
-from lumiform.types import PhotometricResult
-
-__all__ = [
-    "METHODS",
-    "NearLightResult",
-    "PhotometricResult",
-    "ShadowHeights",
-    "check_led_model",
-    "check_light_geometry",
-    "check_light_positions",
-    "heights_from_shadows",
-    "led_factors",
-    "solve",
-    "solve_near",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

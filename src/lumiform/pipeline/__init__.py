@@ -19,27 +19,6 @@ Every function takes plain data and returns frozen records; options that change
 a result are recorded in the height map's ``meta``.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-from lumiform.pipeline.demo import DemoResult, run_demo
-from lumiform.pipeline.inspection import inspect_source
-from lumiform.pipeline.ps import (
-    PsReconstruction,
-    light_directions,
-    measurement_table,
-    reconstruct_ps,
-    write_reconstruction,
-)
-from lumiform.pipeline.reconstruct import reconstruct_heightmap
-
-__all__ = [
-    "DemoResult",
-    "PsReconstruction",
-    "inspect_source",
-    "light_directions",
-    "measurement_table",
-    "reconstruct_heightmap",
-    "reconstruct_ps",
-    "run_demo",
-    "write_reconstruction",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -13,9 +13,6 @@ Pure functions: :func:`lumiform.report.write.write_report` writes the page and
 its figures folder atomically.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-from lumiform.report.figures import ReportFigures, render_figures
-from lumiform.report.html import build_report_html
-
-__all__ = ["ReportFigures", "build_report_html", "render_figures"]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

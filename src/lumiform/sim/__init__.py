@@ -4,53 +4,6 @@ The simulated rig is lumiform's default backend, so every command runs on a
 machine with no hardware, and it is the ground truth of the tests.
 """
 
-from lumiform.sim.camera import OrthographicCamera
-from lumiform.sim.colorring import BAYER_CROSSTALK, ColorRingLight, render_color_ring
-from lumiform.sim.parts import PARTS, PartTruth, get_part, render_truth
-from lumiform.sim.photometric import (
-    Material,
-    PhotometricRig,
-    render_chrome_sphere,
-    render_flat_target,
-    render_photometric,
-    simulate_ps_scan,
-)
-from lumiform.sim.ringlight import RingLight
-from lumiform.sim.structured import (
-    FaceRelief,
-    PlaneScene,
-    ReliefScene,
-    SLCapture,
-    SphereScene,
-    StructuredLightRig,
-    make_scene,
-    render_structured,
-    seed_rig,
-)
+import lazy_loader as _lazy
 
-__all__ = [
-    "BAYER_CROSSTALK",
-    "PARTS",
-    "ColorRingLight",
-    "FaceRelief",
-    "Material",
-    "OrthographicCamera",
-    "PartTruth",
-    "PhotometricRig",
-    "PlaneScene",
-    "ReliefScene",
-    "RingLight",
-    "SLCapture",
-    "SphereScene",
-    "StructuredLightRig",
-    "get_part",
-    "make_scene",
-    "render_chrome_sphere",
-    "render_color_ring",
-    "render_flat_target",
-    "render_photometric",
-    "render_structured",
-    "render_truth",
-    "seed_rig",
-    "simulate_ps_scan",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -26,6 +26,9 @@ from lumiform.sim.parts import Part, PartTruth, get_part, render_truth
 from lumiform.sim.ringlight import RingLight
 from lumiform.types import Scan
 
+#: Super-sampled points shaded at once by :func:`render_photometric` (a band of rows).
+_BAND_SAMPLES = 1 << 20
+
 __all__ = [
     "Material",
     "PhotometricRig",
@@ -166,13 +169,17 @@ def _blinn_phong(normals: np.ndarray, light_dirs: np.ndarray, shininess: float) 
 
 
 def _shade(
-    fine: PartTruth, light_vectors: np.ndarray, rig: PhotometricRig, segment: int
+    fine: PartTruth,
+    xy_mm: tuple[np.ndarray, np.ndarray],
+    light_vectors: np.ndarray,
+    rig: PhotometricRig,
+    segment: int,
 ) -> np.ndarray:
-    """Unshadowed signal of one segment on the super-sampled grid, flattened.
+    """Unshadowed signal of one segment on (a band of) the super-sampled grid, flattened.
 
-    `light_vectors` (one per fine sample, see :meth:`RingLight.light_vector`)
-    carry the irradiance; the specular lobe of the near mode averages the
-    emitters' half-vectors.
+    `xy_mm` are the samples' coordinates; `light_vectors` (one per fine
+    sample, see :meth:`RingLight.light_vector`) carry the irradiance; the
+    specular lobe of the near mode averages the emitters' half-vectors.
     """
     H, W = fine.height_mm.shape
     normals = fine.normals.reshape(-1, 3)
@@ -187,7 +194,7 @@ def _shade(
         if ring.mode == "distant":
             lobe = _blinn_phong(normals, ring.distant_directions()[segment], 1.0)
         else:
-            x, y = grid_mm((H, W), fine.pixel_size_mm)
+            x, y = xy_mm
             points = np.stack([x.ravel(), y.ravel(), fine.height_mm.ravel()], axis=1)
             emitters = ring.emitters(segment)
             lobe = np.zeros(H * W)
@@ -231,28 +238,45 @@ def render_photometric(
     s = int(rig.supersample)
     if s < 1:
         raise InputError(f"`supersample` must be an integer >= 1; got {rig.supersample!r}.")
+    part_obj = get_part(part) if isinstance(part, str) else part
     H, W = rig.camera.shape
     dx, dy = rig.camera.pixel_size_mm
-    truth = render_truth(part, (H, W), (dx, dy))
-    fine = render_truth(part, (H * s, W * s), (dx / s, dy / s))
+    truth = render_truth(part_obj, (H, W), (dx, dy))
     x, y = grid_mm((H, W), (dx, dy))
-    points = np.stack([x.ravel(), y.ravel(), truth.height_mm.ravel()], axis=1)
+    points = np.stack([x.ravel(), y.ravel(), truth.height_mm.ravel()], axis=1).reshape(H, W, 3)
     ring = rig.ring
+    shade = np.empty((ring.n_segments, H, W))
+    # the super-sampled grid (that of render_truth at (H·s, W·s)) in bands of
+    # rows, so memory holds one band of fine samples, not the whole fine image
+    fine_x = (np.arange(W * s) - (W * s - 1) / 2.0) * (dx / s)
+    rows = max(1, _BAND_SAMPLES // (W * s * s))
+    for r0 in range(0, H, rows):
+        r1 = min(H, r0 + rows)
+        fine_y = ((H * s - 1) / 2.0 - np.arange(r0 * s, r1 * s)) * (dy / s)
+        fx, fy = np.meshgrid(fine_x, fine_y)
+        z, normals, inside = part_obj.evaluate(fx, fy)
+        fine = PartTruth(
+            z.astype(np.float64), normals.astype(np.float64), inside, (dx / s, dy / s)
+        )
+        band = points[r0:r1].reshape(-1, 3)
+        h = r1 - r0
+        for k in range(ring.n_segments):
+            # the light vector varies slowly across a pixel: evaluate it at pixel
+            # centres, repeat it over the sub-samples
+            vectors = ring.light_vector(k, band).reshape(h, 1, W, 1, 3)
+            vectors = np.broadcast_to(vectors, (h, s, W, s, 3)).reshape(-1, 3)
+            signal = _shade(fine, (fx, fy), vectors, rig, k)
+            shade[k, r0:r1] = signal.reshape(h, s, W, s).mean(axis=(1, 3))
     distant = ring.distant_directions()
     images = []
     for k in range(ring.n_segments):
-        # the light vector varies slowly across a pixel: evaluate it at pixel
-        # centres, repeat it over the sub-samples
-        vectors = ring.light_vector(k, points).reshape(H, 1, W, 1, 3)
-        vectors = np.broadcast_to(vectors, (H, s, W, s, 3)).reshape(-1, 3)
-        shade = _shade(fine, vectors, rig, k).reshape(H, s, W, s).mean(axis=(1, 3))
         if rig.shadows:
             if ring.mode == "distant":
                 blocked = cast_shadow_distant(truth.height_mm, truth.pixel_size_mm, distant[k])
             else:
                 blocked = cast_shadow_point(truth.height_mm, truth.pixel_size_mm, ring.centroid(k))
-            shade = np.where(blocked, 0.0, shade)
-        images.append(rig.camera.expose(rig.exposure * shade, rng))
+            shade[k][blocked] = 0.0
+        images.append(rig.camera.expose(rig.exposure * shade[k], rng))
     return np.stack(images)
 
 

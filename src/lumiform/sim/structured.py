@@ -511,6 +511,7 @@ def _project(
 
 
 _FINE = 4  # samples per projector pixel of the blurred 1-D profiles
+_BAND_RAYS = 1 << 19  # camera rays traced at once by render_structured (a band of rows)
 _SIGMA_STEP = 0.25  # projector px between tabulated defocus levels
 
 
@@ -630,41 +631,60 @@ def render_structured(
     offsets = (np.arange(k) + 0.5) / k - 0.5
     xc, yc = grid_mm((height, width), (dx, dy))
     ox, oy = np.meshgrid(offsets * dx, -offsets * dy)
-    x_ref = xc[..., None] + ox.ravel()
-    y_ref = yc[..., None] + oy.ravel()
-    h, normals, hit, _ = world.intersect(x_ref, y_ref, zc)
-    h = np.where(hit, h, 0.0)
-    s = _scale(h, zc)
-    points = np.stack([x_ref * s, y_ref * s, h], axis=-1)
     qp = np.array([-rig.d_mm, 0.0, rig.L_mm])
-    u, v = _project(rig, patterns.shape, points[..., 0], points[..., 1], h)
-    to_proj = qp - points
-    to_proj /= np.linalg.norm(to_proj, axis=-1, keepdims=True)
-    cos_in = np.clip((np.asarray(normals) * to_proj).sum(axis=-1), 0.0, None)
-    lit_ok = hit & ~world.shadowed(points, qp)
     ph, pw = patterns.shape
-    inside = (u > -0.5) & (u < pw - 0.5) & (v > -0.5) & (v < ph - 0.5) & lit_ok
-    alb = _albedo_at(albedo, (height, width), points, k * k)
-    weight = rig.gain * alb * cos_in * inside
     lut = (np.arange(256) / 255.0) ** rig.gamma
     stack = patterns.stack
     axis = _profile_axis(stack)
+    profiles = None
     if axis is not None:
         profiles = lut[stack[:, 0, :] if axis == "x" else stack[:, :, 0]]
-        sigma = rig.defocus_sigma_px(h)
-        n_levels = max(1, int(np.ceil(float(sigma[hit].max(initial=0.0)) / _SIGMA_STEP)) + 2)
-        tables = _blurred_tables(profiles, n_levels)
-        lit = _sample_tables(tables, u if axis == "x" else v, sigma, inside)
-    else:  # 2-D patterns: sharp projector pixels, no defocus
-        iu = np.clip(np.floor(u + 0.5).astype(np.int64), 0, pw - 1)
-        iv = np.clip(np.floor(v + 0.5).astype(np.int64), 0, ph - 1)
-        flat = iv * pw + iu
-        lit = [np.where(inside, lut[p.ravel()[flat]], 0.0) for p in stack]
-    amb = rig.ambient * alb * hit
+    tables: np.ndarray | None = None
+    fixed_albedo = None if callable(albedo) else _albedo_at(albedo, (height, width), xc, k * k)
+    signals = np.empty((stack.shape[0], height, width))
+    # the rays in bands of camera rows: memory holds one band of k² rays per
+    # pixel, not the whole image's (every step below is per ray)
+    rows = max(1, _BAND_RAYS // (width * k * k))
+    for r0 in range(0, height, rows):
+        r1 = min(height, r0 + rows)
+        x_ref = xc[r0:r1, :, None] + ox.ravel()
+        y_ref = yc[r0:r1, :, None] + oy.ravel()
+        h, normals, hit, _ = world.intersect(x_ref, y_ref, zc)
+        h = np.where(hit, h, 0.0)
+        scale = _scale(h, zc)
+        points = np.stack([x_ref * scale, y_ref * scale, h], axis=-1)
+        u, v = _project(rig, patterns.shape, points[..., 0], points[..., 1], h)
+        to_proj = qp - points
+        to_proj /= np.linalg.norm(to_proj, axis=-1, keepdims=True)
+        cos_in = np.clip((np.asarray(normals) * to_proj).sum(axis=-1), 0.0, None)
+        lit_ok = hit & ~world.shadowed(points, qp)
+        inside = (u > -0.5) & (u < pw - 0.5) & (v > -0.5) & (v < ph - 0.5) & lit_ok
+        if fixed_albedo is None:
+            alb = _albedo_at(albedo, (height, width), points, k * k)
+        elif isinstance(fixed_albedo, np.ndarray):
+            alb = fixed_albedo[r0:r1]
+        else:
+            alb = fixed_albedo
+        weight = rig.gain * alb * cos_in * inside
+        if profiles is not None:
+            sigma = rig.defocus_sigma_px(h)
+            n_levels = max(1, int(np.ceil(float(sigma[hit].max(initial=0.0)) / _SIGMA_STEP)) + 2)
+            if tables is None or tables.shape[1] < n_levels:
+                # more levels than a band needs change nothing: a level's profile
+                # depends on its own sigma only, and no look-up reaches the last
+                tables = _blurred_tables(profiles, n_levels)
+            lit = _sample_tables(tables, u if axis == "x" else v, sigma, inside)
+        else:  # 2-D patterns: sharp projector pixels, no defocus
+            iu = np.clip(np.floor(u + 0.5).astype(np.int64), 0, pw - 1)
+            iv = np.clip(np.floor(v + 0.5).astype(np.int64), 0, ph - 1)
+            flat = iv * pw + iu
+            lit = [np.where(inside, lut[p.ravel()[flat]], 0.0) for p in stack]
+        amb = rig.ambient * alb * hit
+        for i, value in enumerate(lit):
+            signals[i, r0:r1] = (value * weight + amb).mean(axis=-1)
     rng = np.random.default_rng(seed)
     frames = []
-    for value in lit:
-        signal = (value * weight + amb).mean(axis=-1)
+    for signal in signals:
         if rig.blur_px > 0:
             signal = scipy.ndimage.gaussian_filter(signal, rig.blur_px, mode="nearest")
         frames.append(cam.expose(signal, rng))

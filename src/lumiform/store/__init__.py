@@ -16,40 +16,6 @@ pipeline, reports and the station. Every reader raises
 the fix; every file is written atomically.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-from lumiform.store.backends import DEFAULT_STORE, default_store, open_store
-from lumiform.store.export import write_results_csv
-from lumiform.store.files import (
-    read_golden_model,
-    read_recipe,
-    read_reference,
-    read_result,
-    reference_for,
-    result_json,
-    write_golden_model,
-    write_result,
-)
-from lumiform.store.sql import APPLICATION_ID, SCHEMA_VERSION, Store, StoredInspection
-from lumiform.store.sqlite import ResultStore, SQLiteStore
-
-__all__ = [
-    "APPLICATION_ID",
-    "DEFAULT_STORE",
-    "SCHEMA_VERSION",
-    "ResultStore",
-    "SQLiteStore",
-    "Store",
-    "StoredInspection",
-    "default_store",
-    "open_store",
-    "read_golden_model",
-    "read_recipe",
-    "read_reference",
-    "read_result",
-    "reference_for",
-    "result_json",
-    "write_golden_model",
-    "write_result",
-    "write_results_csv",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -7,40 +7,6 @@ patterns, code-guided unwrapping and the reference-plane height model
 multi-frequency phase shifting are the usual alternatives.
 """
 
-from lumiform.structured.decode import DecodeResult, decode
-from lumiform.structured.gamma import ResponseCurve, calibrate_response, make_response_patterns
-from lumiform.structured.patterns import SCHEMES, PatternSet, make_patterns
-from lumiform.structured.seed_calibration import (
-    ReferenceCalibration,
-    calibrate_reference_plane,
-    find_lines,
-    make_line_patterns,
-)
-from lumiform.structured.triangulate import (
-    ReferencePlaneModel,
-    height_from_reference_plane,
-    orthographic_heightmap,
-    points_from_height,
-)
-from lumiform.structured.unwrap import unwrap_code_guided, unwrap_temporal
+import lazy_loader as _lazy
 
-__all__ = [
-    "SCHEMES",
-    "DecodeResult",
-    "PatternSet",
-    "ReferenceCalibration",
-    "ReferencePlaneModel",
-    "ResponseCurve",
-    "calibrate_reference_plane",
-    "calibrate_response",
-    "decode",
-    "find_lines",
-    "height_from_reference_plane",
-    "make_line_patterns",
-    "make_patterns",
-    "make_response_patterns",
-    "orthographic_heightmap",
-    "points_from_height",
-    "unwrap_code_guided",
-    "unwrap_temporal",
-]
+__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)

@@ -344,7 +344,7 @@ def _decode_gray(
         ],
         dtype=np.int64,
     )
-    out = {
+    out: dict[str, np.ndarray] = {
         "coord": np.empty(shape, np.float64),
         "code": np.empty(shape, np.int32),
         "modulation": np.empty(shape[1:], np.float64),

@@ -1,0 +1,81 @@
+"""Names of :mod:`lumiform.sim`, loaded on first use (lazy_loader reads this stub)."""
+
+from . import (
+    camera,
+    colorring,
+    defects,
+    parts,
+    photometric,
+    ringlight,
+    structured,
+)
+from .camera import (
+    OrthographicCamera,
+)
+from .colorring import (
+    BAYER_CROSSTALK,
+    ColorRingLight,
+    render_color_ring,
+)
+from .parts import (
+    PARTS,
+    PartTruth,
+    get_part,
+    render_truth,
+)
+from .photometric import (
+    Material,
+    PhotometricRig,
+    render_chrome_sphere,
+    render_flat_target,
+    render_photometric,
+    simulate_ps_scan,
+)
+from .ringlight import (
+    RingLight,
+)
+from .structured import (
+    FaceRelief,
+    PlaneScene,
+    ReliefScene,
+    SLCapture,
+    SphereScene,
+    StructuredLightRig,
+    make_scene,
+    render_structured,
+    seed_rig,
+)
+
+__all__ = [
+    "BAYER_CROSSTALK",
+    "PARTS",
+    "ColorRingLight",
+    "FaceRelief",
+    "Material",
+    "OrthographicCamera",
+    "PartTruth",
+    "PhotometricRig",
+    "PlaneScene",
+    "ReliefScene",
+    "RingLight",
+    "SLCapture",
+    "SphereScene",
+    "StructuredLightRig",
+    "camera",
+    "colorring",
+    "defects",
+    "get_part",
+    "make_scene",
+    "parts",
+    "photometric",
+    "render_chrome_sphere",
+    "render_color_ring",
+    "render_flat_target",
+    "render_photometric",
+    "render_structured",
+    "render_truth",
+    "ringlight",
+    "seed_rig",
+    "simulate_ps_scan",
+    "structured",
+]
