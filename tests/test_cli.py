@@ -149,10 +149,10 @@ def test_convert_tiff_to_x3p_and_back(tmp_path, capsys):
 def test_reconstruct_options_are_recorded(scan_dir, tmp_path):
     out = tmp_path / "rec-robust"
     args = ["reconstruct", "ps", str(scan_dir), "--out", str(out)]
-    assert main([*args, "--method", "robust", "--integrator", "poisson"]) == 0
+    assert main([*args, "--solver", "robust", "--integration", "poisson"]) == 0
     meta = json.loads((out / "results.json").read_text())["reconstruction"]
     assert meta["photometric_method"] == "robust" and meta["integration"] == "poisson"
-    assert main([*args, "--method", "magic"]) == 2
+    assert main([*args, "--solver", "magic"]) == 2
 
 
 def test_measure_json_and_profile_csv(tmp_path, capsys):

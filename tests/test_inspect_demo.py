@@ -18,7 +18,7 @@ from lumiform.pipeline.inspection_demo import DEMO_SHAPE, demo_plan, run_inspect
 @pytest.mark.slow
 def test_demo_inspection_writes_reports_and_store_and_prints_the_table(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "inspection", "--out", str(out), "--parts", "3", "--seed", "4"]) == 0
+    assert main(["demo", "inspection", "--out", str(out), "--count", "3", "--seed", "4"]) == 0
     printed = capsys.readouterr().out
     assert "lumiform demo inspection" in printed and "3 of 3 verdicts as injected" in printed
     summary = json.loads((out / "demo.json").read_text(encoding="utf-8"))
@@ -48,8 +48,8 @@ def test_demo_inspection_writes_reports_and_store_and_prints_the_table(tmp_path,
     assert hm.shape == DEMO_SHAPE
     assert lstore.read_recipe(out / "recipe.toml").content_hash == summary["recipe_hash"]
     assert temporary_leftovers(out) == []
-    # an existing folder is kept with --no-overwrite (exit 2), replaced otherwise
-    args = ["demo", "inspection", "--out", str(out), "--parts", "1", "--no-overwrite"]
+    # an existing folder is kept (exit 2) unless --overwrite, as by every command
+    args = ["demo", "inspection", "--out", str(out), "--count", "1"]
     assert main(args) == 2 and "already exists" in capsys.readouterr().err
     assert len(json.loads((out / "demo.json").read_text())["parts"]) == 3
 
@@ -69,17 +69,19 @@ def test_demo_inspection_bad_arguments(tmp_path, capsys):
     with pytest.raises(InputError, match="at least 1 part"):
         run_inspection_demo(tmp_path / "x", n_parts=0)
     assert not (tmp_path / "x").exists()
-    assert main(["demo", "inspection", "--out", str(tmp_path / "y"), "--parts", "0"]) == 2
-    assert "at least 1 part" in capsys.readouterr().err
+    assert main(["demo", "inspection", "--out", str(tmp_path / "y"), "--count", "0"]) == 2
+    assert "--count" in capsys.readouterr().err
     assert main(["demo", "inspektion"]) == 2
     assert "unknown demo 'inspektion'" in capsys.readouterr().err
-    assert main(["demo", "--parts", "3"]) == 2
+    assert main(["demo", "--count", "3"]) == 2
     assert "applies to `lumiform demo inspection` only" in capsys.readouterr().err
     assert main(["demo", "inspection", "--part", "cube-20"]) == 2
     assert not (tmp_path / "y").exists() and list(tmp_path.iterdir()) == []
     # a folder that is not an earlier demo's output is never replaced
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("keep me")
-    assert main(["demo", "inspection", "--out", str(tmp_path / "mine"), "--parts", "1"]) == 2
+    mine = ["demo", "inspection", "--out", str(tmp_path / "mine"), "--count", "1"]
+    assert main(mine) == 2 and "already exists" in capsys.readouterr().err
+    assert main([*mine, "--overwrite"]) == 2
     assert "is not the output of an earlier" in capsys.readouterr().err
     assert (tmp_path / "mine" / "thesis.tex").read_text() == "keep me"

@@ -154,10 +154,10 @@ def test_results_summary_command(store_path, capsys):
     tight = store_path.parent / "tight.toml"
     tight.write_text(RECIPE.replace("tol = 0.1", "tol = 0.05"))
     args = ["results", "summary", "--store", str(store_path), "--recipe", str(tight)]
-    assert main([*args, "--part", "B2", "--json"]) == 0
+    assert main([*args, "--part-id", "B2", "--json"]) == 0
     (group,) = json.loads(capsys.readouterr().out)
     assert group["recipe_hash"] == lstore.read_recipe(tight).content_hash and group["n"] == 1
-    assert main(["results", "summary", "--store", str(store_path), "--part", "none"]) == 0
+    assert main(["results", "summary", "--store", str(store_path), "--part-id", "none"]) == 0
     assert "no inspections match" in capsys.readouterr().out
 
 
@@ -184,7 +184,7 @@ def test_results_list_show_export(store_path, tmp_path, capsys):
 
     target = tmp_path / "exports" / "all.csv"
     assert main(["results", "export", "--csv", str(target), "--store", db]) == 0
-    assert "wrote 6 inspection(s)" in capsys.readouterr().out
+    assert "wrote 6 inspection(s)" in capsys.readouterr().err
     with target.open(newline="") as fh:
         table = list(csv.DictReader(fh))
     assert [r["part_id"] for r in table] == [f"B{k}" for k in range(6)]

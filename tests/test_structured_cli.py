@@ -25,14 +25,14 @@ from lumiform.types import Scan
 @pytest.fixture(scope="module")
 def sl_scan(tmp_path_factory):
     out = tmp_path_factory.mktemp("sl") / "scan"
-    args = ["simulate", "sl", "--scene", "sphere", "--width", "320", "--height", "180"]
+    args = ["simulate", "sl", "--part", "sphere", "--size", "320x180"]
     assert main([*args, "--out", str(out)]) == 0
     return out
 
 
 def test_sl_patterns_files_match_the_set(tmp_path):
     out = tmp_path / "pats"
-    assert main(["sl", "patterns", "--out", str(out), "--width", "256", "--height", "64"]) == 0
+    assert main(["sl", "patterns", "--out", str(out), "--size", "256x64"]) == 0
     meta = tomllib.loads((out / "patterns.toml").read_text())
     ps = pipeline_sl.patterns_from_meta(meta)
     assert ps.n_patterns == 10 and len(meta["files"]) == 10

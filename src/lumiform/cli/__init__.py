@@ -24,7 +24,8 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     simulate,
     sl,
 )
-from lumiform.cli._app import app, err_console
+from lumiform.cli._app import PANEL_OF, app, err_console
+from lumiform.cli._examples import add_missing_examples
 from lumiform.errors import LumiformError
 
 app.add_typer(simulate.simulate_app, name="simulate")
@@ -32,6 +33,13 @@ app.add_typer(results.results_app, name="results")
 app.add_typer(sl.sl_app, name="sl")
 app.add_typer(calibrate.calibrate_app, name="calibrate")
 app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
+
+# the help's panels (set up / measure / inspect / station / files): one table for
+# every command, whichever module registers it (lumiform.cli._app.PANELS)
+for _info in [*app.registered_commands, *app.registered_groups]:
+    _name = _info.name or typer.main.get_command_name(_info.callback.__name__)  # type: ignore[union-attr]
+    _info.rich_help_panel = PANEL_OF.get(_name, _info.rich_help_panel)
+add_missing_examples(app)
 
 __all__ = ["app", "main", "run"]
 

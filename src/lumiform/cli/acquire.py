@@ -7,16 +7,12 @@ from typing import Annotated
 
 import typer
 
-from lumiform.cli._app import (
-    _progress,
-    app,
-    err_console,
-    out_console,
-)
+from lumiform.cli._app import Overwrite, app, note, out_console, progress
+from lumiform.cli._vocabulary import example
 from lumiform.errors import InputError
 
 
-@app.command()
+@app.command(epilog=example("lumiform devices"))
 def devices() -> None:
     """List the cameras, serial ports and displays found (nothing is opened)."""
     from lumiform import acquire
@@ -24,13 +20,18 @@ def devices() -> None:
     out_console.print(acquire.format_devices(acquire.list_devices()), highlight=False)
 
 
-@app.command()
+@app.command(
+    epilog=example(
+        "lumiform capture --rig rig.toml --out scan/",
+        "lumiform capture --rig rig.toml --live --frames 100   # exposure and saturation",
+    )
+)
 def capture(
     rig: Annotated[Path, typer.Option("--rig", help="Rig description (rig.toml).")],
     out: Annotated[
         Path | None, typer.Option("--out", help="Scan folder to write (not with --live).")
     ] = None,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing scan folder.")] = False,
+    overwrite: Overwrite = False,
     live: Annotated[
         bool, typer.Option("--live", help="Live preview with exposure/saturation feedback.")
     ] = False,
@@ -43,12 +44,14 @@ def capture(
     The rig's modality picks the sequence: photometric stereo, structured light
     or colour ring (the simulated rig by default).
     """
-    from lumiform import acquire
-
     if live and out is not None:
         raise InputError("give one of --out DIR (capture a scan) and --live (preview), not both.")
     if frames is not None and not live:
         raise InputError("--frames applies to --live only.")
+    if not live and out is None:
+        raise InputError("give --out DIR (the scan folder to write) or --live (a preview).")
+    from lumiform import acquire
+
     if live:
         acquire.run_live(
             acquire.open_rig(acquire.load_rig(rig)),
@@ -57,18 +60,28 @@ def capture(
         )
         return
 
-    def present(role: str) -> None:
-        typer.prompt(
-            f"Place the {role.replace('_', ' ')} under the camera and press Enter",
-            default="",
-            show_default=False,
-        )
+    assert out is not None  # checked above
+    from lumiform import io
 
-    if out is None:
-        raise InputError("give --out DIR (the scan folder to write) or --live (a preview).")
-    with err_console.status("capturing…") as status:
-        result = acquire.capture_from_rig_file(
-            rig, out, overwrite=overwrite, present_target=present, progress=_progress(status)
+    io.check_new_path(out, overwrite=overwrite)
+    config = acquire.load_rig(rig)  # a bad rig file fails before the devices load
+    with progress("capturing") as step:
+
+        def present(role: str) -> None:
+            with step.paused():  # the prompt, not the spinner, on the terminal
+                typer.prompt(
+                    f"Place the {role.replace('_', ' ')} under the camera and press Enter",
+                    default="",
+                    show_default=False,
+                )
+
+        step("opening the rig")
+        result = acquire.capture_scan(
+            acquire.open_rig(config),
+            out,
+            overwrite=overwrite,
+            present_target=present,
+            progress=step,
         )
     retries = result.scan.meta.get("acquisition", {}).get("retries", 0)
-    out_console.print(f"wrote scan {result.path} ({retries} retries)")
+    note(f"wrote scan {result.path} ({retries} retries)")

@@ -2,45 +2,56 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from lumiform.cli._app import (
+    JsonFlag,
+    Overwrite,
     _print_table,
-    _progress,
     app,
-    err_console,
+    note,
     out_console,
+    print_json,
+    progress,
 )
+from lumiform.cli._vocabulary import Part, example, former, renamed
 from lumiform.errors import InputError
 
 
-@app.command()
+@app.command(
+    epilog=example(
+        "lumiform demo   # the seed's pyramid: width, length, height against the truth",
+        "lumiform demo --out demo-output --json | jq .measurements.height",
+        "lumiform demo inspection --count 10 --out demo-inspection",
+    )
+)
 def demo(
     what: Annotated[
         str | None,
         typer.Argument(
-            help="Omit for the photometric-stereo demo; 'inspection' for the inspection demo."
+            metavar="[inspection]",
+            help="Omit for the photometric-stereo demo; inspection for the inspection demo.",
         ),
     ] = None,
     out: Annotated[
         Path | None,
         typer.Option(
             "--out",
-            help="Also write results, height map and previews (inspection: the output "
-            "folder, default demo-inspection).",
+            help="Also write results, height map and previews to this folder (inspection: "
+            "the output folder, default demo-inspection).",
         ),
     ] = None,
-    part: Annotated[str, typer.Option(help="Part of the library.")] = "pyramid-50",
-    seed: Annotated[int, typer.Option(help="Noise seed.")] = 0,
-    parts: Annotated[
-        int | None, typer.Option("--parts", help="inspection: parts to inspect (default 10).")
+    part: Annotated[Part, typer.Option(help="Part of the simulator's library.")] = "pyramid-50",
+    seed: Annotated[int, typer.Option(help="Seed of the noise and the parts' variation.")] = 0,
+    count: Annotated[
+        int | None, typer.Option("--count", min=1, help="inspection: parts to inspect (10).")
     ] = None,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = True,
-    as_json: Annotated[bool, typer.Option("--json", help="Print results as JSON.")] = False,
+    overwrite: Overwrite = False,
+    as_json: JsonFlag = False,
+    parts: Annotated[int | None, former("--parts", "--count")] = None,
 ) -> None:
     """Simulate the seed's pyramid on the 4-segment rig, reconstruct and measure it.
 
@@ -48,22 +59,28 @@ def demo(
     and random defects, inspects them against a golden model and writes the
     reports and the results database.
     """
-    from lumiform import pipeline
-
+    count = renamed(count, parts, default=None, now="--count", name="--parts")
     if what == "inspection":
         if part != "pyramid-50":
-            raise InputError("`--part` applies to the photometric demo only; drop it.")
-        _demo_inspection(out or Path("demo-inspection"), parts, seed, overwrite, as_json)
+            raise InputError("--part applies to the photometric demo only; drop it.")
+        _demo_inspection(out or Path("demo-inspection"), count, seed, overwrite, as_json)
         return
     if what is not None:
         raise InputError(
             f"unknown demo {what!r}; run `lumiform demo` or `lumiform demo inspection`."
         )
-    if parts is not None:
-        raise InputError("`--parts` applies to `lumiform demo inspection` only.")
-    with err_console.status("running the demo…") as status:
-        result = pipeline.run_demo(part=part, seed=seed, progress=_progress(status))
+    if count is not None:
+        raise InputError("--count applies to `lumiform demo inspection` only.")
+    if out is not None:
+        from lumiform import io
+
+        io.check_new_path(out, overwrite=overwrite)
+    with progress("running the demo") as step:
+        from lumiform import pipeline
+
+        result = pipeline.run_demo(part=part, seed=seed, progress=step)
         if out is not None:
+            step(f"writing {out}")
             pipeline.write_reconstruction(
                 out,
                 result.reconstruction,
@@ -72,7 +89,7 @@ def demo(
                 extra={"part": part, "seed": seed, "light_error_deg": result.light_error_deg},
             )
     if as_json:
-        out_console.print_json(json.dumps({"measurements": result.table}))
+        print_json({"measurements": result.table, "light_error_deg": result.light_error_deg})
     else:
         _print_table(result.table, f"{part} on the simulated 4-segment ring rig (seed Table 7)")
         out_console.print(
@@ -80,28 +97,33 @@ def demo(
             f"{result.light_error_deg:.3f}° against the simulator"
         )
     if out is not None:
-        out_console.print(f"wrote {out}/results.json, height.tiff and previews")
+        note(f"wrote {out}/results.json, height.tiff and previews")
 
 
 def _demo_inspection(
-    out: Path, parts: int | None, seed: int, overwrite: bool, as_json: bool
+    out: Path, count: int | None, seed: int, overwrite: bool, as_json: bool
 ) -> None:
-    from lumiform.pipeline.inspection_demo import run_inspection_demo, verdict_table
+    from lumiform import io
 
-    with err_console.status("running the inspection demo…") as status:
+    io.check_new_path(out, overwrite=overwrite)
+    with progress("running the inspection demo") as step:
+        from lumiform.pipeline.inspection_demo import run_inspection_demo
+
         demo = run_inspection_demo(
             out,
-            n_parts=10 if parts is None else parts,
+            n_parts=10 if count is None else count,
             seed=seed,
             overwrite=overwrite,
-            progress=_progress(status),
+            progress=step,
         )
     if as_json:
-        out_console.print_json(json.dumps(demo.to_dict(), allow_nan=False))
+        print_json(demo.to_dict())
         return
+    from lumiform.pipeline.inspection_demo import verdict_table
+
     out_console.print(verdict_table(demo))
-    out_console.print(
-        f"{demo.correct} of {len(demo.parts)} verdicts as injected; wrote {out}/: "
-        f"reports/<part>.html, {demo.store}, recipe.toml, golden.npz, demo.json "
+    out_console.print(f"{demo.correct} of {len(demo.parts)} verdicts as injected")
+    note(
+        f"wrote {out}/: reports/<part>.html, {demo.store}, recipe.toml, golden.npz, demo.json "
         f"({demo.seconds:.1f} s)"
     )

@@ -2,45 +2,45 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from lumiform.cli._app import (
+    JsonFlag,
     StoreOption,
-    _progress,
     app,
     err_console,
+    note,
     out_console,
+    print_json,
+    progress,
 )
+from lumiform.cli._vocabulary import example
 from lumiform.cli.results import _open_results
 from lumiform.errors import InputError
 
 
-@app.command("inspect")
+@app.command(
+    "inspect",
+    epilog=example(
+        "lumiform inspect scan/ --recipe part.toml   # exit 0 PASS, 1 FAIL, 2 error",
+        "lumiform inspect height.tiff --recipe part.toml --report report.html --json",
+    ),
+)
 def inspect_part(
     source: Annotated[Path, typer.Argument(help="A scan folder or a height map file.")],
     recipe: Annotated[Path, typer.Option("--recipe", help="Inspection recipe (TOML).")],
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print the whole result as JSON.")
-    ] = False,
+    as_json: JsonFlag = False,
     out: Annotated[
-        Path | None, typer.Option("--out", help="Also write the result as JSON.")
+        Path | None, typer.Option("--out", help="Also write the result to this JSON file.")
     ] = None,
     report: Annotated[
         Path | None,
         typer.Option(help="Also write a self-contained HTML report (figures in <name>_figures/)."),
     ] = None,
-    store: Annotated[
-        str | None,
-        typer.Option(
-            help="Results store the result is added to: an SQLite file or a postgresql:// URL "
-            "(default: $LUMIFORM_STORE, else lumiform-results.db)."
-        ),
-    ] = None,
+    store: StoreOption = None,
     no_store: Annotated[
         bool, typer.Option("--no-store", help="Do not record the result in a results store.")
     ] = False,
@@ -50,20 +50,24 @@ def inspect_part(
     Every inspection is recorded in the results store unless ``--no-store``.
     """
     from lumiform import store as lstore
-    from lumiform.pipeline import inspect_source
-    from lumiform.report.write import write_report
 
     if store is not None and no_store:
         raise InputError("--store and --no-store contradict each other; give one.")
     rec = lstore.read_recipe(recipe)
-    with err_console.status("inspecting…") as status:
-        result, hm, scan = inspect_source(source, rec, progress=_progress(status))
-    if report is not None:
-        write_report(
-            report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
-        )
+    with progress("inspecting") as step:
+        from lumiform.pipeline import inspect_source
+
+        result, hm, scan = inspect_source(source, rec, progress=step)
+        if report is not None:
+            from lumiform.report.write import write_report
+
+            step(f"writing the report {report}")
+            write_report(
+                report, result, heightmap=hm, recipe=rec, rig=None if scan is None else scan.meta
+            )
     if out is not None:
         lstore.write_result(out, result)
+        note(f"wrote {out}")
     if not no_store:
         with lstore.open_store(store or lstore.default_store()) as db:
             db.add(
@@ -73,14 +77,22 @@ def inspect_part(
                 report_path=report and str(report.resolve()),
             )
     if as_json:
-        out_console.print(lstore.result_json(result), highlight=False, soft_wrap=True)
+        import json
+
+        print_json(json.loads(lstore.result_json(result)))
     else:
         colour = "green" if result.verdict == "PASS" else "red"
         out_console.print(f"[bold {colour}]{result.verdict}[/] — recipe {rec.content_hash[:19]}")
     raise typer.Exit(result.exit_code)
 
 
-@app.command("inspect-batch")
+@app.command(
+    "inspect-batch",
+    epilog=example(
+        "lumiform inspect-batch scans/ --recipe part.toml --workers 2 --report reports/",
+        "lumiform inspect-batch scans/ --recipe part.toml --scheduler tcp://host:8786 --json",
+    ),
+)
 def inspect_batch(
     folder: Annotated[Path, typer.Argument(help="Folder of scan folders and/or height maps.")],
     recipe: Annotated[Path, typer.Option("--recipe", help="Inspection recipe (TOML).")],
@@ -104,9 +116,7 @@ def inspect_batch(
             help="Write each part's HTML report, <part>.html with its figures, into this folder.",
         ),
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the batch report as JSON.")] = (
-        False
-    ),
+    as_json: JsonFlag = False,
 ) -> None:
     """Inspect every scan and height map in FOLDER in parallel.
 
@@ -114,9 +124,6 @@ def inspect_batch(
     """
     import contextlib
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-    from lumiform.pipeline.batch import run_batch
     from lumiform.store import read_recipe
 
     if no_store and store is not None:
@@ -124,22 +131,14 @@ def inspect_batch(
     read_recipe(recipe)  # a bad recipe fails before the store is opened or created
     with contextlib.ExitStack() as stack:
         db = None if no_store else stack.enter_context(_open_results(store, readonly=False))
-        bar = stack.enter_context(
-            Progress(
-                "[progress.description]{task.description}",
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                console=err_console,
-                transient=True,
-            )
-        )
-        task = bar.add_task("inspecting", total=None)
+        bar = stack.enter_context(progress("inspecting"))
 
         def step(item, done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-            if item.status == "ERROR":
-                bar.console.print(f"[red]error[/] {item.part_id}: {item.error}", highlight=False)
+            bar("parts", done, total)
+            if item.status == "ERROR":  # each failed item as it happens (stderr)
+                err_console.print(f"[red]error[/] {item.part_id}: {item.error}", highlight=False)
+
+        from lumiform.pipeline.batch import run_batch
 
         batch = run_batch(
             folder,
@@ -153,8 +152,10 @@ def inspect_batch(
         )
         where = None if db is None else db.location
     if as_json:
-        out_console.print_json(json.dumps(batch.to_dict(), allow_nan=False))
+        print_json(batch.to_dict())
         raise typer.Exit(batch.exit_code)
+    from rich.table import Table
+
     view = Table(title=f"{len(batch.items)} part(s) — {recipe.name}")
     view.add_column("Part")
     view.add_column("Verdict")

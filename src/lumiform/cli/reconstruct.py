@@ -7,95 +7,171 @@ from typing import Annotated
 
 import typer
 
-from lumiform.cli._app import (
-    _print_table,
-    _progress,
-    err_console,
-    out_console,
+from lumiform.cli._app import OutDir, Overwrite, _print_table, note, out_console, progress
+from lumiform.cli._vocabulary import (
+    PsIntegration,
+    PsSolver,
+    RingIntegration,
+    RingSense,
+    RingSolver,
+    check_choice,
+    example,
+    former,
+    renamed,
 )
 
-reconstruct_app = typer.Typer(help="Reconstruct a height map from a scan.", no_args_is_help=True)
+reconstruct_app = typer.Typer(
+    help="Reconstruct a height map from a scan folder (height TIFF, previews, results.json).",
+    no_args_is_help=True,
+    epilog=example(
+        "lumiform reconstruct ps scan/ --out result/",
+        "lumiform reconstruct sl sl-scan/ --out sl-result/",
+        "lumiform reconstruct ring ring-scan/ --out ring-result/",
+    ),
+)
 
 
-@reconstruct_app.command("ps")
+@reconstruct_app.command(
+    "ps",
+    epilog=example(
+        "lumiform reconstruct ps scan/ --out result/",
+        "lumiform reconstruct ps scan/ --solver robust --integration poisson --out robust/",
+    ),
+)
 def reconstruct_ps(
     scan_dir: Annotated[Path, typer.Argument(help="Scan folder (scan.toml + images).")],
-    out: Annotated[Path, typer.Option("--out", help="Output folder to write.")],
-    method: Annotated[str, typer.Option(help="Photometric solver: ls, robust, trimmed.")] = "ls",
-    integrator: Annotated[
-        str, typer.Option(help="Normal integration: dct, poisson, fft.")
+    out: OutDir,
+    solver: Annotated[
+        PsSolver,
+        typer.Option(
+            help="ls: least squares (seed Eq. 20–25); robust and trimmed leave out shadows "
+            "and highlights."
+        ),
+    ] = "ls",
+    integration: Annotated[
+        PsIntegration,
+        typer.Option(
+            help="Normals to height: dct (default), poisson (masked, exact on the part), "
+            "fft (Frankot–Chellappa), bilateral (keeps depth edges; slow: about a minute "
+            "per megapixel)."
+        ),
     ] = "dct",
     known_height_mm: Annotated[
         float | None, typer.Option(help="Scale Z so the part's top is this high (seed §5.4.2).")
     ] = None,
     near_light: Annotated[
-        bool, typer.Option(help="Point lights with inverse-square falloff (calibrated).")
+        bool,
+        typer.Option(
+            "--near-light",
+            help="Point LEDs with inverse-square falloff, calibrated from the scan's sphere "
+            "captures and flat target (a scan from `simulate ps --near-light`).",
+        ),
     ] = False,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+    overwrite: Overwrite = False,
+    method: Annotated[str | None, former("--method", "--solver")] = None,
+    integrator: Annotated[str | None, former("--integrator", "--integration")] = None,
 ) -> None:
     """Reconstruct, level and measure a photometric-stereo scan."""
-    from lumiform import io, measure, pipeline
+    solver = check_choice(
+        renamed(solver, method, default="ls", now="--solver", name="--method"),
+        PsSolver,
+        "--solver",
+    )
+    integration = check_choice(
+        renamed(integration, integrator, default="dct", now="--integration", name="--integrator"),
+        PsIntegration,
+        "--integration",
+    )
+    from lumiform import io
 
+    io.check_new_path(out, overwrite=overwrite)
     scan = io.read_scan(scan_dir)
-    with err_console.status("reconstructing…") as status:
+    with progress("reconstructing") as step:
+        from lumiform import measure, pipeline
+
         rec = pipeline.reconstruct_ps(
             scan,
-            method=method,
-            integration=integrator,
+            method=solver,
+            integration=integration,
             known_height_mm=known_height_mm,
             near_light=near_light,
-            progress=_progress(status),
+            progress=step,
         )
+        step("measuring width, length and height")
         dims = measure.part_dimensions(rec.heightmap)
         part = scan.meta.get("part")
         table = pipeline.measurement_table(dims, dict(part) if part else None)
+        step(f"writing {out}")
         pipeline.write_reconstruction(out, rec, table, overwrite=overwrite)
     _print_table(table, f"Part dimensions — {scan_dir}")
-    out_console.print(f"wrote {out}")
+    note(f"wrote {out}")
 
 
-@reconstruct_app.command("sl")
+@reconstruct_app.command(
+    "sl",
+    epilog=example("lumiform reconstruct sl sl-scan/ --out sl-result/"),
+)
 def reconstruct_sl(
     scan_dir: Annotated[Path, typer.Argument(help="Structured-light scan folder.")],
-    out: Annotated[Path, typer.Option("--out", help="Output folder to write.")],
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+    out: OutDir,
+    overwrite: Overwrite = False,
 ) -> None:
     """Decode and triangulate a structured-light scan: height map, points, quality, JSON."""
     from lumiform import io
-    from lumiform.pipeline import sl as pipeline_sl
 
+    io.check_new_path(out, overwrite=overwrite)
     scan = io.read_scan(scan_dir)
-    with err_console.status("decoding…"):
+    with progress("reconstructing") as step:
+        from lumiform.pipeline import sl as pipeline_sl
+
+        step("decoding and triangulating")
         rec = pipeline_sl.reconstruct_sl(scan)
+        step(f"writing {out}")
         results = pipeline_sl.write_sl_reconstruction(out, rec, overwrite=overwrite)
     hmm = results["height_mm"]
     span = "no valid pixel" if hmm["min"] is None else f"{hmm['min']:.2f} … {hmm['max']:.2f} mm"
-    out_console.print(
-        f"decoded {results['valid_fraction']:.1%} of the pixels, heights {span}; wrote {out}"
-    )
+    out_console.print(f"decoded {results['valid_fraction']:.1%} of the pixels, heights {span}")
+    note(f"wrote {out}")
 
 
-@reconstruct_app.command("ring")
+@reconstruct_app.command(
+    "ring",
+    epilog=example(
+        "lumiform reconstruct ring ring-scan/ --out ring-result/",
+        "lumiform reconstruct ring slot-scan/ --integration eikonal --sense concave --out slot/",
+    ),
+)
 def reconstruct_ring_cmd(
     scan_dir: Annotated[Path, typer.Argument(help="Ring scan folder (scan.toml + images).")],
-    out: Annotated[Path, typer.Option("--out", help="Output folder to write.")],
-    solver: Annotated[str, typer.Option(help="fast (lookup table), pixel or region.")] = "fast",
+    out: OutDir,
+    solver: Annotated[
+        RingSolver,
+        typer.Option(help="fast (calibrated lookup table), pixel (per pixel) or region."),
+    ] = "fast",
     integration: Annotated[
-        str, typer.Option(help="polar (parts symmetric about the axis) or eikonal.")
+        RingIntegration,
+        typer.Option(help="polar (parts symmetric about the axis) or eikonal (any footprint)."),
     ] = "polar",
-    sense: Annotated[str, typer.Option(help="eikonal: convex or concave part.")] = "convex",
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing output folder.")] = False,
+    sense: Annotated[
+        RingSense, typer.Option(help="With eikonal: the part is convex or concave.")
+    ] = "convex",
+    overwrite: Overwrite = False,
 ) -> None:
     """Calibrate the ring light from the scan's targets and reconstruct the part's height."""
     from lumiform import io
-    from lumiform.pipeline.ring import reconstruct_ring_scan, write_ring_reconstruction
 
+    io.check_new_path(out, overwrite=overwrite)
     scan = io.read_scan(scan_dir)
-    with err_console.status("calibrating and reconstructing…"):
-        hm, info = reconstruct_ring_scan(scan, solver=solver, integration=integration, sense=sense)
+    with progress("reconstructing") as step:
+        from lumiform.pipeline.ring import reconstruct_ring_scan, write_ring_reconstruction
+
+        hm, info = reconstruct_ring_scan(
+            scan, solver=solver, integration=integration, sense=sense, progress=step
+        )
+        step(f"writing {out}")
         write_ring_reconstruction(out, hm, info, overwrite=overwrite)
     line = f"{info['method']}: extreme height {info['extreme_height_mm']:.4f} mm"
     if "true_height_mm" in info:
         line += f" (true {info['true_height_mm']:.4f} mm, error {info['error_pct']:+.2f} %)"
     out_console.print(line)
-    out_console.print(f"wrote {out}")
+    note(f"wrote {out}")

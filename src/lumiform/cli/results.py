@@ -2,27 +2,36 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from lumiform.cli._app import (
     HashOption,
-    PartOption,
+    JsonFlag,
+    PartIdOption,
     SinceOption,
     StoreOption,
     UntilOption,
     VerdictOption,
+    note,
     out_console,
+    print_json,
 )
+from lumiform.cli._vocabulary import example, former, renamed
 
 results_app = typer.Typer(
     help="The results store: list, show, export and summarise inspections.",
     no_args_is_help=True,
+    epilog=example(
+        "lumiform results list --verdict FAIL --since 2025-01-01",
+        "lumiform results summary --recipe part.toml   # yield, Cp and Cpk per measurement",
+        "lumiform results export --csv results.csv",
+    ),
 )
+
+FormerPart = Annotated[str | None, former("--part", "--part-id")]
 
 
 def _open_results(store: str | None, *, readonly: bool = True):
@@ -31,10 +40,11 @@ def _open_results(store: str | None, *, readonly: bool = True):
     return open_store(store or default_store(), readonly=readonly)
 
 
-def _filters(verdict, part, recipe_hash, since, until) -> dict:
+def _filters(verdict, part_id, recipe_hash, since, until, former_part=None) -> dict:
+    part_id = renamed(part_id, former_part, default=None, now="--part-id", name="--part")
     return {
         "verdict": verdict,
-        "part_id": part,
+        "part_id": part_id,
         "recipe_hash": recipe_hash,
         "since": since,
         "until": until,
@@ -45,28 +55,34 @@ def _num(value: float | None, digits: int = 4) -> str:
     return "—" if value is None else f"{value:.{digits}g}"
 
 
-@results_app.command("list")
+@results_app.command(
+    "list", epilog=example("lumiform results list --store results.db --verdict FAIL --json")
+)
 def results_list(
     store: StoreOption = None,
     verdict: VerdictOption = None,
-    part: PartOption = None,
+    part_id: PartIdOption = None,
     recipe_hash: HashOption = None,
     since: SinceOption = None,
     until: UntilOption = None,
-    limit: Annotated[int | None, typer.Option(help="At most this many rows.")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the rows as JSON.")] = False,
+    limit: Annotated[int | None, typer.Option(min=1, help="At most this many rows.")] = None,
+    as_json: JsonFlag = False,
+    part: FormerPart = None,
 ) -> None:
-    """List stored inspections, oldest first: id, part, time, recipe hash, verdict."""
+    """List stored inspections, oldest first: id, part id, time, recipe hash, verdict."""
+    filters = _filters(verdict, part_id, recipe_hash, since, until, part)
     with _open_results(store) as db:
-        rows = db.query(**_filters(verdict, part, recipe_hash, since, until), limit=limit)
+        rows = db.query(**filters, limit=limit)
         where = db.location
     if as_json:
         keys = ("id", "part_id", "time", "recipe_name", "recipe_hash", "verdict", "scan_path")
-        out_console.print_json(json.dumps([{k: getattr(r, k) for k in keys} for r in rows]))
+        print_json([{k: getattr(r, k) for k in keys} for r in rows])
         return
+    from rich.table import Table
+
     view = Table(title=f"Inspections — {where}")
     view.add_column("ID", justify="right")
-    view.add_column("Part")
+    view.add_column("Part id")
     view.add_column("Time (UTC)")
     view.add_column("Recipe hash")
     view.add_column("Verdict")
@@ -77,38 +93,43 @@ def results_list(
     out_console.print(f"{len(rows)} inspection(s)")
 
 
-@results_app.command("show")
+@results_app.command("show", epilog=example("lumiform results show 12 --store results.db"))
 def results_show(
     row_id: Annotated[int, typer.Argument(metavar="ID", help="Inspection id (see `list`).")],
     store: StoreOption = None,
 ) -> None:
-    """Print one stored inspection as JSON: the row and its whole result."""
+    """Print one stored inspection as one JSON document: the row and its whole result."""
     with _open_results(store) as db:
         row = db.get(row_id)
-    text = json.dumps(row.to_dict(), indent=2, ensure_ascii=False)
-    out_console.print(text, highlight=False, soft_wrap=True)
+    print_json(row.to_dict())
 
 
-@results_app.command("export")
+@results_app.command(
+    "export", epilog=example("lumiform results export --csv fails.csv --verdict FAIL")
+)
 def results_export(
     csv_path: Annotated[Path, typer.Option("--csv", help="CSV file to write (atomically).")],
     store: StoreOption = None,
     verdict: VerdictOption = None,
-    part: PartOption = None,
+    part_id: PartIdOption = None,
     recipe_hash: HashOption = None,
     since: SinceOption = None,
     until: UntilOption = None,
+    part: FormerPart = None,
 ) -> None:
     """Export stored inspections as CSV: one row each, one column per measurement."""
+    filters = _filters(verdict, part_id, recipe_hash, since, until, part)
     from lumiform.store import write_results_csv
 
     with _open_results(store) as db:
-        rows = db.query(**_filters(verdict, part, recipe_hash, since, until))
+        rows = db.query(**filters)
     n = write_results_csv(csv_path, rows)
-    out_console.print(f"wrote {n} inspection(s) to {csv_path}")
+    note(f"wrote {n} inspection(s) to {csv_path}")
 
 
-@results_app.command("summary")
+@results_app.command(
+    "summary", epilog=example("lumiform results summary --store results.db --recipe part.toml")
+)
 def results_summary(
     store: StoreOption = None,
     recipe: Annotated[
@@ -116,11 +137,12 @@ def results_summary(
         typer.Option(help="Judge every selected result by this recipe (its limits count)."),
     ] = None,
     verdict: VerdictOption = None,
-    part: PartOption = None,
+    part_id: PartIdOption = None,
     recipe_hash: HashOption = None,
     since: SinceOption = None,
     until: UntilOption = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    as_json: JsonFlag = False,
+    part: FormerPart = None,
 ) -> None:
     """Yield and, per measurement, n, mean, σ, yield, Cp and Cpk against the tolerances.
 
@@ -131,9 +153,10 @@ def results_summary(
     from lumiform.inspect.capability import summarize
     from lumiform.store import read_recipe
 
+    filters = _filters(verdict, part_id, recipe_hash, since, until, part)
     rec = None if recipe is None else read_recipe(recipe)
     with _open_results(store) as db:
-        rows = db.query(**_filters(verdict, part, recipe_hash, since, until))
+        rows = db.query(**filters)
     groups: dict[tuple[str, str], list] = {}
     for r in rows:
         key = ("", "") if rec is not None else (r.recipe_hash, r.recipe_name)
@@ -147,8 +170,10 @@ def results_summary(
         payload = [
             {"recipe_name": n, "recipe_hash": h, **dataclasses.asdict(s)} for (n, h), s in report
         ]
-        out_console.print_json(json.dumps(payload, allow_nan=False))
+        print_json(payload)
         return
+    from rich.table import Table
+
     if not report:
         out_console.print("no inspections match")
     for (name, h), s in report:

@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 
 from lumiform._checks import check_positive, shape_str
@@ -40,7 +39,7 @@ __all__ = ["DEFECT_KINDS", "Defect", "find_defects"]
 #: Defect classes, in the order they are tested.
 DEFECT_KINDS = ("missing", "crack", "dent", "bump")
 
-_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)  # cv2.MORPH_CROSS, 3 x 3
 
 
 @dataclass(frozen=True)
@@ -156,6 +155,8 @@ def find_defects(
     >>> d.kind, round(d.area_mm2, 3), round(d.volume_mm3, 4)
     ('dent', 1.0, 0.2)
     """
+    import cv2  # on first use: OpenCV costs a quarter of a second to import
+
     if threshold_mm is None and threshold_sigma is None:
         raise InputError("pass `threshold_mm`, `threshold_sigma` (with `score`) or both.")
     z = np.asarray(deviation.z_mm, dtype=np.float64)

@@ -15,23 +15,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lumiform.errors import InputError
-from lumiform.inspect.compare import Comparison
 from lumiform.inspect.defects import Defect
 from lumiform.inspect.recipe import TOOLS, DefectRule, MeasurementSpec, Recipe
-from lumiform.measure import (
-    areal_parameters,
-    areal_step_height,
-    crop,
-    flatness,
-    part_dimensions,
-    volume,
-)
 from lumiform.types import HeightMap
+
+if TYPE_CHECKING:  # the comparison and the measurement tools load with their first use
+    from lumiform.inspect.compare import Comparison
 
 __all__ = [
     "RESULT_FORMAT",
@@ -187,6 +181,15 @@ def _finite(value: float) -> float | None:
 
 
 def _measure_one(spec: MeasurementSpec, hm: HeightMap, comparison: Comparison | None) -> float:
+    from lumiform.measure import (
+        areal_parameters,
+        areal_step_height,
+        crop,
+        flatness,
+        part_dimensions,
+        volume,
+    )
+
     tool = spec.tool
     if tool in ("width", "length", "height"):
         dims = part_dimensions(hm)

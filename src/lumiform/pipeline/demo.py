@@ -14,10 +14,10 @@ import numpy as np
 
 from lumiform import measure
 from lumiform.measure import PartDimensions
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.pipeline.ps import (
-    Progress,
     PsReconstruction,
-    _quiet,
     measurement_table,
     reconstruct_ps,
 )

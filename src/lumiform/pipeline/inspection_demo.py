@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,8 @@ from rich.table import Table
 
 from lumiform.errors import InputError
 from lumiform.inspect import build_golden_model, inspect_heightmap, parse_recipe
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.sim.defects import InjectedDefect, Variation, simulate_part_heightmap
 
 __all__ = [
@@ -98,12 +100,6 @@ min_area_mm2 = 1.0
 min_depth_mm = 0.05
 max_count = 0
 """
-
-Progress = Callable[[str], None]
-
-
-def _quiet(_: str) -> None:
-    return None
 
 
 def _loguniform(rng: np.random.Generator, lo: float, hi: float) -> float:

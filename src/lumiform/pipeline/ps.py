@@ -11,7 +11,6 @@ are recorded in the height map's ``meta`` so the result says how it was made.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,8 @@ from lumiform._checks import check_choice
 from lumiform.errors import CalibrationError, InputError
 from lumiform.measure import PartDimensions, Plane
 from lumiform.photometric import nearlight
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.types import HeightMap, PhotometricResult, Scan
 
 __all__ = [
@@ -33,12 +34,6 @@ __all__ = [
     "reconstruct_ps",
     "write_reconstruction",
 ]
-
-Progress = Callable[[str], None]
-
-
-def _quiet(_: str) -> None:
-    return None
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,9 @@ that ``scan.toml`` records.
 from __future__ import annotations
 
 from lumiform.errors import InputError
-from lumiform.pipeline.ps import Progress, _quiet, reconstruct_ps
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
+from lumiform.pipeline.ps import reconstruct_ps
 from lumiform.types import HeightMap, Scan
 
 __all__ = ["reconstruct_heightmap"]

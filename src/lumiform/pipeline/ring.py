@@ -27,6 +27,8 @@ from lumiform.colorring.model import ColorRingRig
 from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.sim.camera import OrthographicCamera
 from lumiform.sim.colorring import (
     BAYER_CROSSTALK,
@@ -66,6 +68,7 @@ def simulate_ring_scan(
     shape: tuple[int, int] = (240, 320),
     crosstalk: str = "bayer",
     seed: int = 0,
+    progress: Progress = _quiet,
 ) -> Scan:
     """Simulate a ring (or sector) scan of a part at the seed's 24 × 18 mm field.
 
@@ -82,6 +85,8 @@ def simulate_ring_scan(
         Channel mixing of the simulated camera.
     seed : int
         Noise seed.
+    progress : callable, keyword-only, optional
+        Called with a message as each render starts.
 
     Returns
     -------
@@ -108,14 +113,19 @@ def simulate_ring_scan(
     frames: dict[str, np.ndarray] = {}
     if mode == "ring":
         light = ColorRingLight(rig=SIM_RIG)
+        progress(f"rendering {part} under the colour rings")
         frames["part"] = render_color_ring(obj, light=light, seed=seed, **kw)[0][None]
+        progress("rendering the flat plate")
         frames["flat_target"] = render_color_ring("plate", light=light, seed=seed + 1, **kw)[0][
             None
         ]
+        progress("rendering the calibration sphere")
         frames["sphere"] = render_color_ring(_SPHERE, light=light, seed=seed + 2, **kw)[0][None]
     else:
         powers = (0.85, 0.7, 0.9)
+        progress(f"rendering {part} under the colour sectors")
         frames["part"] = render_color_sectors(obj, powers=powers, seed=seed, **kw)[0][None]
+        progress("rendering the calibration sphere")
         frames["sphere"] = render_color_sectors(_SPHERE, powers=powers, seed=seed + 2, **kw)[0][
             None
         ]
@@ -171,6 +181,7 @@ def reconstruct_ring_scan(
     passes: int = 3,
     integration: str = "polar",
     sense: str = "convex",
+    progress: Progress = _quiet,
 ) -> tuple[HeightMap, dict[str, Any]]:
     """Calibrate from the scan's targets and reconstruct its part.
 
@@ -186,6 +197,8 @@ def reconstruct_ring_scan(
         Height from tilt for ``color_ring`` scans: ``"polar"`` (parts symmetric
         about the axis) or ``"eikonal"`` with ``sense`` ``"convex"`` /
         ``"concave"`` (any footprint, e.g. the SIM slot).
+    progress : callable, keyword-only, optional
+        Called with a message as each step starts.
 
     Returns
     -------
@@ -225,7 +238,9 @@ def reconstruct_ring_scan(
     info: dict[str, Any] = {"modality": scan.modality}
     if scan.modality == "color_sectors":
         ball = _frame(scan, "sphere", "a sphere of known size")
+        progress("calibrating the colour sectors from the sphere")
         scal = calibrate_sectors(ball, sphere=sphere, pixel_size_mm=px)
+        progress("reconstructing the part")
         z = reconstruct_sectors(image, calibration=scal, pixel_size_mm=px)
         info.update(
             {"method": "sectors", "matrix": scal.matrix.tolist(), "residual": scal.residual_rms}
@@ -248,6 +263,7 @@ def reconstruct_ring_scan(
                 "(ring_radius_mm, ring_height_mm, camera_height_mm) is needed to start the "
                 "calibration."
             ) from None
+        progress("calibrating the ring from the plate and the sphere")
         cal = calibrate_ring(
             plate,
             ball,
@@ -256,6 +272,7 @@ def reconstruct_ring_scan(
             plate_height_mm=float(targets.get("plate_height_mm", 0.0)),
             sphere=sphere,
         )
+        progress(f"reconstructing the part ({solver} solver, {integration} height)")
         rec = reconstruct_ring(
             image,
             calibration=cal,

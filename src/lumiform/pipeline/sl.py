@@ -26,6 +26,8 @@ import numpy as np
 from lumiform import io as lio
 from lumiform import structured
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.structured import DecodeResult, PatternSet, ReferencePlaneModel
 from lumiform.types import HeightMap, Scan
 
@@ -157,20 +159,25 @@ def simulate_sl_scan(
     width_px: int = 640,
     height_px: int = 360,
     seed: int = 0,
+    progress: Progress = _quiet,
 ) -> Scan:
     """Simulate a seed-scheme scan on :func:`lumiform.sim.structured.seed_rig`, calibrated.
 
     The rig's L, t, d and pixel maps are calibrated from simulated screen
     captures (seed §2.3) and stored as ``[structured.model]``; the simulator's
-    own geometry goes to ``[truth]`` for comparison only.
+    own geometry goes to ``[truth]`` for comparison only. `progress` is
+    called with a message as each step starts.
     """
     from lumiform.sim import structured as sls
 
     rig = sls.seed_rig(width_px, height_px)
     ps = structured.make_patterns(1024, 768)
     world = sls.make_scene(scene, distance_mm=distance_mm, radius_mm=radius_mm)
+    progress(f"rendering the {ps.n_patterns} patterns on the {scene}")
     cap = sls.render_structured(world, ps, rig, seed=seed)
+    progress("rendering the calibration screens at 0, 200, 300 and 400 mm")
     cc = sls.simulate_reference_calibration(rig, seed=seed + 1000)
+    progress("calibrating L, t, d from the screens (seed §2.3)")
     cal = structured.calibrate_reference_plane(
         cc.line_captures,
         cc.target_captures,

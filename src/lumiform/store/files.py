@@ -19,18 +19,22 @@ import os
 import zipfile
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lumiform.errors import InputError
-from lumiform.inspect import GoldenModel, InspectionResult, Recipe, parse_recipe
 from lumiform.inspect.cad import render_heightmap
+from lumiform.inspect.recipe import Recipe
+from lumiform.inspect.recipe_parse import parse_recipe
+from lumiform.inspect.verdict import InspectionResult
 from lumiform.io._atomic import atomic_write_bytes
 from lumiform.io.cad import read_cad_triangles
-from lumiform.io.formats import read_heightmap
 from lumiform.io.images import _read_bytes
 from lumiform.types import HeightMap
+
+if TYPE_CHECKING:  # the comparison (OpenCV, SciPy) and the map readers load on first use
+    from lumiform.inspect.compare import GoldenModel
 
 __all__ = [
     "read_golden_model",
@@ -83,6 +87,8 @@ def read_reference(recipe: Recipe, /) -> HeightMap | GoldenModel | None:
             "map's grid; load it with lumiform.store.files.reference_for(recipe, heightmap)."
         )
     if ref.heightmap is not None:
+        from lumiform.io.formats import read_heightmap
+
         return read_heightmap(base / ref.heightmap)
     if ref.golden_model is None:  # parse_recipe guarantees one of the two
         raise InputError(f"{recipe.source}: [reference] names no heightmap or golden_model.")
@@ -155,6 +161,8 @@ def read_golden_model(path: str | os.PathLike[str], /) -> GoldenModel:
         raise InputError(f"{p} is not a lumiform golden model ({err}).") from None
     if mean.shape != spread.shape or len(size) != 2:
         raise InputError(f"{p}: mean and spread differ in shape; the file is damaged.")
+    from lumiform.inspect.compare import GoldenModel
+
     return GoldenModel(
         mean=HeightMap(mean, (size[0], size[1]), {"source": str(p)}),
         spread_mm=spread,
