@@ -798,41 +798,83 @@ def test_heightmap_write_errors(tmp_path):
 # --------------------------------------------------------------------------- previews
 
 
-def _viridis_rgb(level: int) -> list[int]:
-    """OpenCV's viridis colour for a gray level, in RGB (independent of previews.py)."""
-    bgr = cv2.applyColorMap(np.array([[level]], np.uint8), cv2.COLORMAP_VIRIDIS)
-    return bgr[0, 0, ::-1].tolist()
+def _count(rgb: np.ndarray, colour) -> int:
+    """Pixels of exactly `colour` (RGB) in a preview."""
+    return int((rgb == np.asarray(colour, np.uint8)).all(axis=2).sum())
 
 
-def test_height_preview(tmp_path):
-    z = np.linspace(0.0, 10.0, 200).reshape(10, 20)
-    z[0, 0] = np.nan
+def _cmap(name: str, value: float) -> list[int]:
+    """matplotlib's colour for `value` in [0, 1] (independent of previews.py)."""
+    from matplotlib import colormaps
+
+    return list(colormaps[name](value, bytes=True)[:3])
+
+
+MAGENTA = (255, 0, 255)
+
+
+def test_height_preview_true_range_colour_bar_and_invalid(tmp_path):
+    """Two flat halves at the ends of the scale, a NaN corner: the colours and the scale."""
+    z = np.zeros((40, 60))
+    z[:, 30:] = 25.0
+    z[:10, :15] = np.nan
     before = z.copy()
-    low, high = write_height_preview(tmp_path / "z.png", HeightMap(z, (0.1, 0.1)))
-    finite = z[np.isfinite(z)]
-    assert (low, high) == (np.percentile(finite, 1), np.percentile(finite, 99))
-    rgb = read_image(tmp_path / "z.png")
-    assert rgb.shape == (10, 20, 3)
-    assert rgb.dtype == np.uint8
-    assert rgb[0, 0].tolist() == [0, 0, 0]  # NaN
-    assert rgb[0, 1].tolist() == _viridis_rgb(0)  # below the 1st percentile: saturates
-    assert rgb[-1, -1].tolist() == _viridis_rgb(255)
+    scale = write_height_preview(tmp_path / "z.png", HeightMap(z, (0.5, 0.5)))
     np.testing.assert_array_equal(z, before)
+    assert (scale.low, scale.high) == (0.0, 25.0)  # the true range: nothing clipped
+    assert (scale.data_min, scale.data_max, scale.unit) == (0.0, 25.0, "mm")
+    assert not scale.clipped and scale.extend == "neither"
+    assert scale.valid == pytest.approx(1 - 150 / 2400)
+    rgb = read_image(tmp_path / "z.png")
+    assert rgb.dtype == np.uint8 and rgb.ndim == 3 and rgb.shape[1] >= 480  # a figure
+    # flat ground keeps its exact colour under the relief shading; the halves are
+    # drawn at least 480 px wide in all (the map is scaled up, nearest pixel)
+    area = rgb.shape[1] * rgb.shape[0]
+    low, high = _count(rgb, _cmap("viridis", 0.0)), _count(rgb, _cmap("viridis", 1.0))
+    assert low > 0.08 * area and high > 0.12 * area
+    assert _count(rgb, MAGENTA) > 0.02 * area  # the NaN corner (and the caption's swatch)
 
-    low, high = write_height_preview(tmp_path / "m.png", z, robust=False)
-    assert (low, high) == (float(np.nanmin(z)), 10.0)
-    rng_fixed = write_height_preview(tmp_path / "f.png", z, value_range=(0, 20), colormap="turbo")
-    assert rng_fixed == (0.0, 20.0)
+
+def test_height_preview_clipping_is_marked(tmp_path):
+    z = np.linspace(0.0, 10.0, 200).reshape(10, 20)
+    scale = write_height_preview(tmp_path / "c.png", z, value_range=(2, 8), colormap="turbo")
+    assert (scale.low, scale.high) == (2.0, 8.0)
+    assert scale.below == pytest.approx((z < 2).mean()) and scale.above == (z > 8).mean()
+    assert scale.extend == "both" and "beyond the colour scale" in " ".join(scale.caption())
+    robust = write_height_preview(tmp_path / "r.png", z, robust=True)
+    assert (robust.low, robust.high) == (np.percentile(z, 1), np.percentile(z, 99))
+    assert robust.below == pytest.approx(0.01) and robust.extend == "both"
+    assert _count(read_image(tmp_path / "c.png"), MAGENTA) == 0  # no invalid pixel, no swatch
+
+
+def test_height_preview_shading_is_neutral_on_flat_ground():
+    """Flat ground keeps its colour; a 45° slope facing the light (upper left) gets lighter,
+    one facing away darker."""
+    from lumiform.io.previews import false_colour, preview_scale
+
+    x = np.arange(90)
+    z = np.select([x < 30, x < 60], [0.0, 40.0 + (x - 30)], 40.0 + (89 - x))
+    z = np.repeat(z[None, :].astype(float), 40, axis=0)  # flat | rises to +x | falls to +x
+    scale = preview_scale(z, unit="mm")
+    plain = false_colour(z, scale, "viridis").astype(int)
+    shaded = false_colour(z, scale, "viridis", shade_by=z, pixel_size_mm=(1.0, 1.0)).astype(int)
+    np.testing.assert_array_equal(shaded[:, :29], plain[:, :29])  # flat: unchanged
+    # rising to +x: the normal leans to −x, toward the light → lighter
+    assert shaded[:, 32:58].sum() > plain[:, 32:58].sum()
+    assert shaded[:, 62:88].sum() < plain[:, 62:88].sum()  # facing away → darker
 
 
 def test_height_preview_edges(tmp_path):
-    flat = np.full((3, 3), 2.0)
-    assert write_height_preview(tmp_path / "flat.png", flat) == (2.0, 2.0)
-    assert read_image(tmp_path / "flat.png")[1, 1].tolist() == _viridis_rgb(128)
-    empty = np.full((3, 3), np.nan)
-    low, high = write_height_preview(tmp_path / "nan.png", empty)
-    assert np.isnan(low) and np.isnan(high)
-    assert not read_image(tmp_path / "nan.png").any()
+    flat = np.full((30, 40), 2.0)
+    scale = write_height_preview(tmp_path / "flat.png", flat)
+    assert (scale.low, scale.high) == (1.999, 2.001) and scale.data_min == 2.0
+    rgb = read_image(tmp_path / "flat.png")
+    assert _count(rgb, _cmap("viridis", 0.5)) > 0.2 * rgb.shape[0] * rgb.shape[1]
+    empty = np.full((30, 40), np.nan)
+    scale = write_height_preview(tmp_path / "nan.png", empty)
+    assert np.isnan(scale.low) and np.isnan(scale.data_max) and scale.valid == 0.0
+    assert scale.caption() == ("no valid pixel",)
+    assert _count(read_image(tmp_path / "nan.png"), MAGENTA) > 1000
     with pytest.raises(InputError, match="`colormap` must be one of"):
         write_height_preview(tmp_path / "a.png", flat, colormap="jet")
     with pytest.raises(InputError, match=r"must end in \.png"):
@@ -841,23 +883,25 @@ def test_height_preview_edges(tmp_path):
         write_height_preview(tmp_path / "a.png", np.zeros((2, 2, 2)))
     with pytest.raises(InputError, match="low < high"):
         write_height_preview(tmp_path / "a.png", flat, value_range=(1, 1))
+    with pytest.raises(InputError, match="pixel_size_mm"):
+        write_height_preview(tmp_path / "a.png", flat, pixel_size_mm=(0.1, -1))
 
 
 def test_normals_preview_encoding(tmp_path):
-    n = np.zeros((2, 3, 3))
+    n = np.zeros((40, 60, 3))
     n[..., 2] = 1.0
-    n[0, 1] = [1.0, 0.0, 0.0]  # facing right → red
-    n[0, 2] = [0.0, 1.0, 0.0]  # facing up (lumiform's y) → green
-    n[1, 0] = [0.0, 0.0, np.nan]
+    n[:, 30:] = [1.0, 0.0, 0.0]  # facing right → red
+    n[:20, :30] = [0.0, 1.0, 0.0]  # facing up (lumiform's y) → green
+    n[30:, :10] = np.nan
     before = n.copy()
-    write_normals_preview(tmp_path / "n.png", n)
+    write_normals_preview(tmp_path / "n.png", n, pixel_size_mm=(0.1, 0.1))
     rgb = read_image(tmp_path / "n.png")
-    assert rgb.dtype == np.uint8
-    assert rgb[0, 0].tolist() == [128, 128, 255]
-    assert rgb[0, 1].tolist() == [255, 128, 128]
-    assert rgb[0, 2].tolist() == [128, 255, 128]
-    assert rgb[1, 0].tolist() == [0, 0, 0]
     np.testing.assert_array_equal(n, before)
+    area = rgb.shape[0] * rgb.shape[1]
+    assert _count(rgb, (128, 128, 255)) > 0.05 * area  # facing the camera
+    assert _count(rgb, (255, 128, 128)) > 0.15 * area
+    assert _count(rgb, (128, 255, 128)) > 0.08 * area
+    assert _count(rgb, MAGENTA) > 0.01 * area
     with pytest.raises(InputError, match="unit vectors"):
         write_normals_preview(tmp_path / "bad.png", np.full((2, 2, 3), 2.0))
     with pytest.raises(InputError, match=r"\(H, W, 3\)"):
@@ -865,17 +909,20 @@ def test_normals_preview_encoding(tmp_path):
 
 
 def test_gray_preview(tmp_path):
-    albedo = np.array([[0.0, 0.2, 0.4], [0.6, 1.0, np.nan]])
-    assert write_gray_preview(tmp_path / "a.png", albedo, robust=False) == (0.0, 1.0)
-    gray = read_image(tmp_path / "a.png")
-    assert gray.dtype == np.uint8
-    assert gray.tolist() == [[0, 51, 102], [153, 255, 0]]  # 255 * value, NaN black
-    colour = np.stack([albedo, albedo / 2, albedo / 4], axis=-1)
-    write_gray_preview(tmp_path / "c.png", colour)
-    rgb = read_image(tmp_path / "c.png")
-    assert rgb.shape == (2, 3, 3)
-    assert rgb[1, 2].tolist() == [0, 0, 0]
-    assert rgb[1, 1, 0] == 255  # the brightest red value is above the 99th percentile
+    albedo = np.full((30, 60), 0.25)
+    albedo[:, 20:40] = 0.5
+    albedo[:, 40:] = 0.75
+    albedo[0, 0] = np.nan
+    scale = write_gray_preview(tmp_path / "a.png", albedo, label="albedo")
+    assert (scale.low, scale.high, scale.clipped) == (0.25, 0.75, False)
+    rgb = read_image(tmp_path / "a.png")
+    area = rgb.shape[0] * rgb.shape[1]
+    assert _count(rgb, _cmap("gray", 0.5)) > 0.1 * area and _count(rgb, MAGENTA) > 0
+    ramp = np.linspace(0.0, 1.0, 1800).reshape(30, 60)
+    ramp[0, 0] = np.nan
+    colour = np.stack([ramp, ramp / 2, ramp / 4], axis=-1)
+    scale = write_gray_preview(tmp_path / "c.png", colour, robust=True)
+    assert scale.valid == pytest.approx(1 - 1 / 1800) and scale.clipped
     with pytest.raises(InputError, match="infinite"):
         write_gray_preview(tmp_path / "x.png", np.array([[np.inf, 0.0]]))
     assert _temporaries(tmp_path) == []

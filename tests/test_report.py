@@ -376,3 +376,21 @@ def test_plot_scripts_run_and_plotly_js_parses(tmp_path, inspected):
     assert calls[0]["types"] == ["surface", "scatter3d"] and calls[0]["shape"] == "120, 120"
     assert all(c["logo"] is False for c in calls)
     assert all(c["types"] == ["scatter", "scatter"] for c in calls[1:])
+
+
+def test_maps_show_the_true_range_and_invalid_pixels_as_the_previews_do():
+    """The report's height map spans the data (a pyramid's apex is not clipped flat) and
+    draws NaN in the previews' magenta; a deviation scale tied to the tolerance says what
+    it clips."""
+    from lumiform.io.previews import INVALID_RGB
+    from lumiform.report.figures import map_figure
+
+    z = render_truth("pyramid-20", SHAPE, PX).height_mm.copy()
+    z[:10, :10] = np.nan
+    png, (low, high) = map_figure(z, PX, title="Height")
+    assert (low, high) == (0.0, float(np.nanmax(z)))
+    rgb = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+    assert (rgb == np.array(INVALID_RGB, np.uint8)).all(axis=2).sum() > 500
+    dev = np.linspace(-1.0, 1.0, z.size).reshape(z.shape)
+    _, rng = map_figure(dev, PX, kind="deviation", value_range=(-0.5, 0.5))
+    assert rng == (-0.5, 0.5)

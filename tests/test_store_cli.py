@@ -210,7 +210,7 @@ def test_results_errors_and_default_store(store_path, tmp_path, monkeypatch, cap
     assert main(["results", "show", "999", "--store", db]) == 2
     assert "no inspection with id 999" in _err(capsys)
     assert main(["results", "list", "--store", db, "--verdict", "maybe"]) == 2
-    assert "'PASS' or 'FAIL'" in _err(capsys)
+    assert "'maybe' is not one of 'PASS', 'FAIL'" in _err(capsys)
     assert main(["results", "list", "--store", db, "--since", "yesterday"]) == 2
     assert "ISO 8601" in _err(capsys)
     assert main(["results", "list", "--store", "mysql://a@b/c"]) == 2

@@ -297,9 +297,18 @@ def write_reconstruction(
     }
     with lio.atomic_folder(target, overwrite=overwrite) as tmp:
         lio.write_heightmap_tiff(tmp / "height.tiff", hm)
-        lio.write_height_preview(tmp / "height.png", hm, robust=False)
-        lio.write_normals_preview(tmp / "normals.png", reconstruction.photometric.normals)
-        lio.write_gray_preview(tmp / "albedo.png", reconstruction.photometric.albedo)
+        lio.write_height_preview(tmp / "height.png", hm)
+        lio.write_normals_preview(
+            tmp / "normals.png", reconstruction.photometric.normals, pixel_size_mm=hm.pixel_size_mm
+        )
+        lio.write_gray_preview(
+            tmp / "albedo.png",
+            reconstruction.photometric.albedo,
+            pixel_size_mm=hm.pixel_size_mm,
+            label="albedo",
+            unit="relative",
+            title="Albedo",
+        )
         lio.atomic_write_bytes(
             tmp / "results.json", (json.dumps(results, indent=2) + "\n").encode()
         )

@@ -317,6 +317,6 @@ def write_ring_reconstruction(
     target = Path(out)
     with lio.atomic_folder(target, overwrite=overwrite) as tmp:
         lio.write_heightmap_tiff(tmp / "height.tiff", heightmap)
-        lio.write_height_preview(tmp / "height.png", heightmap, robust=False)
+        lio.write_height_preview(tmp / "height.png", heightmap)
         lio.atomic_write_bytes(tmp / "results.json", (json.dumps(info, indent=2) + "\n").encode())
     return target

@@ -341,7 +341,9 @@ def write_sl_reconstruction(
         lio.write_heightmap_tiff(tmp / "height.tiff", hm)
         if hm.mask.any():
             lio.write_ply(tmp / "points.ply", hm, kind="points")
-            lio.write_height_preview(tmp / "height.png", hm, robust=True)
+            lio.write_height_preview(
+                tmp / "height.png", hm, title="Height above the reference plane"
+            )
         with lio.atomic_file(tmp / "quality.tiff") as fh:
             tifffile.imwrite(fh, quality, software="lumiform")
         lio.atomic_write_bytes(

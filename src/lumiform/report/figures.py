@@ -8,10 +8,13 @@ display), so figures can be drawn from several threads at once.
 
 * :func:`map_figure`: a height or deviation map in false colour with axes in
   mm, a colour bar with its unit, and each defect's outline (its
-  out-of-tolerance pixels as a contour, its bounding box and its number).
-  Heights use viridis; deviations the blue–white–red ``RdBu_r`` scale
-  symmetric about zero (blue: material missing, red: material added), the
-  colour bar marked as saturating beyond its ends. Invalid pixels are grey.
+  out-of-tolerance pixels as a contour, its bounding box and its number),
+  drawn as the previews are (:mod:`lumiform.io.previews`). Heights use
+  viridis over their true range, shaded by the relief; deviations the
+  blue–white–red ``RdBu_r`` scale symmetric about zero (blue: material
+  missing, red: material added), tied to the tolerance: the colour bar ends in
+  arrows and the caption gives the share of pixels beyond. Invalid pixels are
+  magenta (:data:`lumiform.io.previews.INVALID_COLOUR`), as in the previews.
 * :func:`profile_figure`: the deviation along x and along y through a
   defect's centroid, with the detection threshold, the zero line and the
   defect's extent shaded.
@@ -31,7 +34,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from matplotlib import colormaps
 from matplotlib import patheffects as pe
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -39,6 +41,7 @@ from matplotlib.patches import Rectangle
 
 from lumiform.errors import InputError
 from lumiform.inspect import Defect, InspectionResult
+from lumiform.io import previews
 from lumiform.types import HeightMap
 
 __all__ = [
@@ -57,9 +60,7 @@ __all__ = [
 #: Largest number of grid points along either side of the report's 3D view.
 SURFACE_MAX_SIDE = 250
 
-_DPI = 110
-_INVALID = "0.6"  # grey
-_OUTLINE = "magenta"
+_OUTLINE = "black"  # with a white halo; magenta is invalid (io.previews.INVALID_COLOUR)
 _HALO = [pe.withStroke(linewidth=3, foreground="white")]
 _PNG_META = {"Software": "lumiform (matplotlib)"}
 
@@ -68,25 +69,8 @@ def _png(fig: Figure) -> bytes:
     """The figure as PNG bytes (Agg canvas, no display)."""
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI, metadata=_PNG_META)
+    fig.savefig(buf, format="png", dpi=fig.dpi, metadata=_PNG_META)
     return buf.getvalue()
-
-
-def _robust_range(z: np.ndarray, symmetric: bool) -> tuple[float, float]:
-    finite = z[np.isfinite(z)]
-    if finite.size == 0:
-        return (-1.0, 1.0) if symmetric else (0.0, 1.0)
-    if symmetric:
-        m = float(np.percentile(np.abs(finite), 99.5))
-        m = m if m > 0 else float(np.abs(finite).max())
-        m = m if m > 0 else 1e-3
-        return -m, m
-    low, high = (float(v) for v in np.percentile(finite, (1.0, 99.0)))
-    if not high > low:
-        low, high = float(finite.min()), float(finite.max())
-    if not high > low:
-        low, high = low - 0.5, low + 0.5
-    return low, high
 
 
 def _bbox_px(defect: Defect, shape: tuple[int, int], px: tuple[float, float]) -> tuple[float, ...]:
@@ -139,12 +123,6 @@ def defect_mask(
     return hit, (r0, c0)
 
 
-def _extent(shape: tuple[int, int], px: tuple[float, float]) -> tuple[float, float, float, float]:
-    H, W = shape
-    dx, dy = px
-    return (-W / 2.0 * dx, W / 2.0 * dx, -H / 2.0 * dy, H / 2.0 * dy)
-
-
 def map_figure(
     z: np.ndarray,
     pixel_size_mm: tuple[float, float],
@@ -158,10 +136,15 @@ def map_figure(
 ) -> tuple[bytes, tuple[float, float]]:
     r"""A false-colour map as PNG: axes in mm, colour bar with unit, numbered defect outlines.
 
+    Drawn as the previews are (:mod:`lumiform.io.previews`): the same layout,
+    the true range unless `value_range` narrows it (then the colour bar ends in
+    arrows and the caption gives the share of pixels beyond), invalid pixels in
+    :data:`~lumiform.io.previews.INVALID_COLOUR`.
+
     Parameters
     ----------
     z : numpy.ndarray, shape (H, W)
-        The map in mm (NaN invalid, drawn grey).
+        The map in mm (NaN invalid).
     pixel_size_mm : tuple of float
         ``(dx, dy)``, to place the map and the defects in mm.
     defects : sequence of Defect
@@ -169,15 +152,16 @@ def map_figure(
     title : str, keyword-only
         Drawn above the map.
     kind : str, keyword-only
-        ``"height"`` (viridis, robust 1st–99th percentile range) or
+        ``"height"`` (viridis over the true range, shaded by the relief) or
         ``"deviation"`` (blue–white–red, symmetric about zero).
     value_range : tuple of float, keyword-only, optional
-        ``(low, high)`` of the colour scale; values beyond saturate.
+        ``(low, high)`` of the colour scale; values beyond saturate (and are
+        counted in the caption).
     deviation : numpy.ndarray, shape (H, W), keyword-only, optional
         The signed deviation: each defect's out-of-tolerance pixels are drawn
         as a contour (else only the bounding boxes).
     label : str, keyword-only, optional
-        Colour bar label; default ``"height (mm)"`` or ``"deviation (mm)"``.
+        Colour bar label; default ``"height"`` or ``"deviation"`` (unit mm).
 
     Returns
     -------
@@ -197,36 +181,35 @@ def map_figure(
     if kind not in ("height", "deviation"):
         raise InputError(f"`kind` must be 'height' or 'deviation'; got {kind!r}.")
     diverging = kind == "deviation"
-    if value_range is None:
-        low, high = _robust_range(z, diverging)
-    else:
-        low, high = float(value_range[0]), float(value_range[1])
-        if not (math.isfinite(low) and math.isfinite(high) and high > low):
-            raise InputError(f"`value_range` must be finite with low < high; got {value_range!r}.")
+    scale = previews.preview_scale(z, value_range=value_range, unit="mm", symmetric=diverging)
+    if not math.isfinite(scale.low):  # nothing valid: a scale to draw the bar with
+        low, high = (-1.0, 1.0) if diverging else (0.0, 1.0)
+        scale = previews.PreviewScale(low, high, *(float("nan"),) * 2, 0.0, 0.0, 0.0, "mm")
     dev = None if deviation is None else np.asarray(deviation, dtype=np.float64)
     if dev is not None and dev.shape != z.shape:
         raise InputError(f"`deviation` must have shape {z.shape}; got {dev.shape}.")
     H, W = z.shape
     dx, dy = pixel_size_mm
-    cmap = colormaps["RdBu_r" if diverging else "viridis"].with_extremes(bad=_INVALID)
-    aspect = (H * dy) / (W * dx)
-    width_in = 7.6
-    height_in = max(3.0, min(9.0, (width_in - 1.8) * aspect + 1.0))
-    # a fixed layout (constrained layout draws the figure twice: a third of the time)
-    fig = Figure(figsize=(width_in, height_in))
-    # room on the right for the colour bar's tick labels and its label
-    fig.subplots_adjust(
-        left=0.1, right=1 - 1.05 / width_in, bottom=0.7 / height_in, top=1 - 0.45 / height_in
+    cmap = "RdBu_r" if diverging else "viridis"
+    rgb = previews.false_colour(
+        z, scale, cmap, shade_by=None if diverging else z, pixel_size_mm=(dx, dy)
     )
-    ax = fig.add_subplot()
-    im = ax.imshow(
-        np.ma.masked_invalid(z),
-        cmap=cmap,
-        vmin=low,
-        vmax=high,
-        extent=_extent((H, W), (dx, dy)),
-        origin="upper",
-        interpolation="antialiased",
+    notes = () if diverging else ("shaded by the relief (light from the upper left)",)
+    invalid = scale.valid < 1.0
+    lines = len(scale.caption()) + len(notes) + int(invalid)
+    fig, ax, cax = previews.map_figure_layout((H, W), (dx, dy), caption_lines=lines)
+    previews.finish_map(
+        fig,
+        ax,
+        cax,
+        rgb,
+        pixel_size_mm=(dx, dy),
+        scale=scale,
+        colormap=cmap,
+        label=label or kind,
+        title=title,
+        notes=notes,
+        invalid=invalid,
     )
     for number, defect in enumerate(defects, start=1):
         x0, y0, x1, y1 = defect.bbox_mm
@@ -238,7 +221,9 @@ def map_figure(
                 # pixel centres of the padded crop, in mm
                 xs = (np.arange(c0 - 1, c0 + w + 1) - (W - 1) / 2.0) * dx
                 ys = ((H - 1) / 2.0 - np.arange(r0 - 1, r0 + h + 1)) * dy
-                ax.contour(xs, ys, pad, levels=[0.5], colors=_OUTLINE, linewidths=1.3)
+                ax.contour(
+                    xs, ys, pad, levels=[0.5], colors=_OUTLINE, linewidths=1.3
+                ).set_path_effects(_HALO)
         pad_mm = 2.0 * max(dx, dy)
         ax.add_patch(
             Rectangle(
@@ -263,13 +248,7 @@ def map_figure(
             va="bottom",
             path_effects=_HALO,
         )
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_title(title)
-    extend = "both" if value_range is not None or not diverging else "neither"
-    bar = fig.colorbar(im, ax=ax, extend=extend, shrink=0.9, pad=0.02, fraction=0.05)
-    bar.set_label(label or ("deviation (mm)" if diverging else "height (mm)"))
-    return _png(fig), (low, high)
+    return _png(fig), (scale.low, scale.high)
 
 
 @dataclass(frozen=True)

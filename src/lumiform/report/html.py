@@ -268,7 +268,8 @@ def _img(name: str, png: bytes, alt: str, caption: str) -> str:
 
 
 def _range_text(rng: tuple[float, float] | None) -> str:
-    return "" if rng is None else f"colour scale {rng[0]:.4g} to {rng[1]:.4g} mm"
+    text = "" if rng is None else f"colour scale {rng[0]:.4g} to {rng[1]:.4g} mm, "
+    return text + "magenta: no data"
 
 
 def _recipe_section(result: InspectionResult, recipe: Recipe | None) -> str:
