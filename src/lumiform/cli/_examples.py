@@ -44,17 +44,22 @@ def _name(info: Any) -> str:
     return typer.main.get_command_name(info.callback.__name__)
 
 
+def _unset(value: Any) -> bool:
+    """No epilog given (typer's ``Default(None)`` placeholder counts as none)."""
+    return getattr(value, "value", value) is None
+
+
 def add_missing_examples(app: typer.Typer, prefix: str = "") -> None:
     """Give each command and group of `app` without an epilog its example from the table."""
     for info in app.registered_commands:
         path = f"{prefix}{_name(info)}"
-        if info.epilog is None and path in EXAMPLES:
+        if _unset(info.epilog) and path in EXAMPLES:
             info.epilog = example(*EXAMPLES[path])
     for group in app.registered_groups:
         path = f"{prefix}{_name(group)}"
         sub = group.typer_instance
         if sub is None:
             continue
-        if group.epilog is None and sub.info.epilog is None and path in EXAMPLES:
+        if _unset(group.epilog) and _unset(sub.info.epilog) and path in EXAMPLES:
             sub.info.epilog = example(*EXAMPLES[path])
         add_missing_examples(sub, f"{path} ")
