@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/lumiform demo --out demo-output
+	$(VENV)/bin/lumiform demo --out demo-output --overwrite
 
 test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks examples

@@ -185,7 +185,8 @@ def _masked_poisson(grad_col: np.ndarray, grad_row: np.ndarray, mask: np.ndarray
     """Least squares on the mask's own edges, per 4-connected component.
 
     The normal equations ``L z = Aᵀb`` (``L`` the graph Laplacian of the mask's
-    4-neighbour grid) are solved by conjugate gradients preconditioned with the
+    4-neighbour grid) are solved by conjugate gradients (``L`` applied on the image
+    grid, no matrix stored) preconditioned with the
     DCT inverse of the bounding rectangle's Neumann Laplacian, projected to zero
     mean per component; a sparse LU with one pixel fixed per component is the
     fallback. Each component ends with mean 0. Pixels outside the mask take no
@@ -213,19 +214,27 @@ def _masked_poisson(grad_col: np.ndarray, grad_row: np.ndarray, mask: np.ndarray
     def center(x: np.ndarray) -> np.ndarray:
         return x - (np.bincount(comp, weights=x, minlength=n_comp) / comp_size)[comp]
 
-    i = np.concatenate([index[:, :-1][h_edges], index[:-1, :][v_edges]])
-    j = np.concatenate([index[:, 1:][h_edges], index[1:, :][v_edges]])
-    degree = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
-    L = sp.csr_matrix(
-        (
-            np.concatenate([degree.astype(np.float64), -np.ones(2 * i.size)]),
-            (np.concatenate([np.arange(n), i, j]), np.concatenate([np.arange(n), j, i])),
-        ),
-        shape=(n, n),
-    )
     rhs = center(rhs_img[mask])  # exactly in the range of L (sums 0 per component)
-    if not i.size or not np.any(rhs):
+    if not (h_edges.any() or v_edges.any()) or not np.any(rhs):
         return _finish(np.zeros((H, W)), mask)
+    # L applied on the image grid (matrix-free: a few images of memory, where the
+    # sparse matrix and its construction took several hundred MB at 1.3 MP)
+    h_w, v_w = h_edges.astype(np.float64), v_edges.astype(np.float64)
+    degree = np.zeros((H, W))
+    degree[:, :-1] += h_w
+    degree[:, 1:] += h_w
+    degree[:-1, :] += v_w
+    degree[1:, :] += v_w
+
+    def laplacian(x: np.ndarray) -> np.ndarray:
+        img = np.zeros((H, W))
+        img[mask] = x
+        out = degree * img
+        out[:, :-1] -= h_w * img[:, 1:]
+        out[:, 1:] -= h_w * img[:, :-1]
+        out[:-1, :] -= v_w * img[1:, :]
+        out[1:, :] -= v_w * img[:-1, :]
+        return out[mask]
 
     lam = _neumann_eigenvalues((H, W))
 
@@ -235,13 +244,23 @@ def _masked_poisson(grad_col: np.ndarray, grad_row: np.ndarray, mask: np.ndarray
         return center(_dct_solve(img, lam)[mask])
 
     x, info = spla.cg(
-        L,
+        spla.LinearOperator((n, n), matvec=laplacian, dtype=np.float64),
         rhs,
         rtol=_CG_RTOL,
         maxiter=_CG_MAXITER,
         M=spla.LinearOperator((n, n), matvec=precondition, dtype=np.float64),
     )
     if info != 0:  # not converged: exact sparse LU, one pixel per component fixed at 0
+        i = np.concatenate([index[:, :-1][h_edges], index[:-1, :][v_edges]])
+        j = np.concatenate([index[:, 1:][h_edges], index[1:, :][v_edges]])
+        deg = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
+        L = sp.csr_matrix(
+            (
+                np.concatenate([deg.astype(np.float64), -np.ones(2 * i.size)]),
+                (np.concatenate([np.arange(n), i, j]), np.concatenate([np.arange(n), j, i])),
+            ),
+            shape=(n, n),
+        )
         anchors = np.zeros(n, dtype=bool)
         anchors[np.unique(comp, return_index=True)[1]] = True
         free = ~anchors

@@ -36,6 +36,7 @@ _SENSES = ("convex", "concave", "auto")
 
 
 _HEIGHT_METHODS = ("polar", "eikonal")
+_POLAR_BLOCK = 1 << 20  # polar samples integrated at once (lines of a block of angles)
 
 
 def _polar(tilt: np.ndarray, mask: np.ndarray, pixel_size_mm: tuple[float, float]) -> np.ndarray:
@@ -48,29 +49,31 @@ def _polar(tilt: np.ndarray, mask: np.ndarray, pixel_size_mm: tuple[float, float
     r_max = float(rho[mask].max()) + 2 * step
     radii = np.arange(0.0, r_max + step, step)
     n_omega = max(64, int(np.ceil(2 * np.pi * r_max / step)))
-    omega = np.arange(n_omega) * 2 * np.pi / n_omega
-    xs = radii[None, :] * np.cos(omega[:, None])
-    ys = radii[None, :] * np.sin(omega[:, None])
-    cols = xs / dx + (shape[1] - 1) / 2
-    rows = (shape[0] - 1) / 2 - ys / dy
     slope = np.where(mask, np.tan(np.nan_to_num(tilt)), 0.0)
     # outside pixels take the nearest inside slope, so the bilinear samples up to
     # the contour (half-way between inside and outside pixels) are not diluted
     _, (ri, ci) = ndimage.distance_transform_edt(~mask, return_indices=True)
     slope = slope[ri, ci]
-    s = ndimage.map_coordinates(slope, [rows, cols], order=1, mode="constant", cval=0.0)
-    inside = (
-        ndimage.map_coordinates(mask.astype(float), [rows, cols], order=1, cval=0.0) >= 0.5 - 1e-9
-    )
-    s = np.where(inside, s, 0.0)
-    # h(ρ) = ∫_ρ^∞ tan θ dρ' (zero on the base beyond the contour), trapezoid inward
-    seg = 0.5 * (s[:, 1:] + s[:, :-1]) * step
-    h_line = np.concatenate([np.cumsum(seg[:, ::-1], axis=1)[:, ::-1], np.zeros((n_omega, 1))], 1)
-    # back to the image: bilinear in (ω, ρ), ω periodic
+    inside_map = mask.astype(float)
+    # h(ρ) = ∫_ρ^∞ tan θ dρ' (zero on the base beyond the contour), trapezoid inward,
+    # line by line in blocks of angles (the lines are independent), so memory holds
+    # the table of heights and one block of samples; row n_omega repeats row 0 (ω periodic)
+    h_line = np.zeros((n_omega + 1, radii.size))
+    block = max(1, _POLAR_BLOCK // radii.size)
+    for w0 in range(0, n_omega, block):
+        omega = np.arange(w0, min(n_omega, w0 + block)) * 2 * np.pi / n_omega
+        cols = radii[None, :] * np.cos(omega[:, None]) / dx + (shape[1] - 1) / 2
+        rows = (shape[0] - 1) / 2 - radii[None, :] * np.sin(omega[:, None]) / dy
+        s = ndimage.map_coordinates(slope, [rows, cols], order=1, mode="constant", cval=0.0)
+        inside = ndimage.map_coordinates(inside_map, [rows, cols], order=1, cval=0.0) >= 0.5 - 1e-9
+        s = np.where(inside, s, 0.0)
+        seg = 0.5 * (s[:, 1:] + s[:, :-1]) * step
+        h_line[w0 : w0 + omega.size, :-1] = np.cumsum(seg[:, ::-1], axis=1)[:, ::-1]
+    h_line[n_omega] = h_line[0]
+    # back to the image: bilinear in (ω, ρ)
     w_idx = np.mod(np.arctan2(y, x), 2 * np.pi) / (2 * np.pi) * n_omega
     r_idx = rho / step
-    h_pad = np.concatenate([h_line, h_line[:1]], axis=0)
-    return ndimage.map_coordinates(h_pad, [w_idx, r_idx], order=1, mode="nearest")
+    return ndimage.map_coordinates(h_line, [w_idx, r_idx], order=1, mode="nearest")
 
 
 def _eikonal(

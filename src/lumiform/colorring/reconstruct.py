@@ -299,6 +299,7 @@ def reconstruct_ring(
         # window of 1.5 px (noise / 5) is inverted there instead (seed Sec. 4.1's idea)
         smooth = ndimage.gaussian_filter(unmixed, sigma=(smooth_px, smooth_px, 0))
         obs_smooth = smooth[usable] / gains
+        del unmixed, smooth  # the (H, W, 3) images: only the usable pixels are kept
         r = rho[usable]
         table = build_ring_table(rig, rho_max_mm=float(rho.max()) + 1e-6)
         prior = np.zeros(r.shape)

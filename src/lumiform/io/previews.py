@@ -28,6 +28,7 @@ with :mod:`lumiform.report.figures`, so a map looks the same in both.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -218,17 +219,25 @@ def preview_scale(
 
 
 def _shade(z: np.ndarray, pixel_size_mm: tuple[float, float] | None) -> np.ndarray:
-    """Hard-light factor of a relief shading, 0.5 (neutral) on flat or invalid ground."""
+    """Hard-light factor of a relief shading (float32), 0.5 (neutral) on flat or invalid ground."""
     dx, dy = pixel_size_mm if pixel_size_mm is not None else (1.0, 1.0)
-    with np.errstate(invalid="ignore"):
-        dz_row, dz_col = np.gradient(z, dy, dx)
-    p, q = dz_col, -dz_row  # ∂z/∂x, ∂z/∂y with y up
     az, alt = np.deg2rad(_LIGHT_AZIMUTH_DEG), np.deg2rad(_LIGHT_ALTITUDE_DEG)
-    light = np.array([np.cos(alt) * np.cos(az), np.cos(alt) * np.sin(az), np.sin(alt)])
+    lx, ly, lz = np.cos(alt) * np.cos(az), np.cos(alt) * np.sin(az), np.sin(alt)
     with np.errstate(invalid="ignore"):
-        cos_in = (-p * light[0] - q * light[1] + light[2]) / np.sqrt(p * p + q * q + 1.0)
-        factor = 0.5 + _SHADE_GAIN * (cos_in - light[2])
-    return np.clip(np.nan_to_num(factor, nan=0.5), 0.0, 1.0)
+        dz_row, p = np.gradient(np.asarray(z, dtype=np.float32), dy, dx)
+        q = np.negative(dz_row, out=dz_row)  # ∂z/∂y with y up; p = ∂z/∂x
+        # n·l with n = (−p, −q, 1)/|…|, then 0.5 + gain (n·l − n_flat·l)
+        norm = np.sqrt(p * p + q * q + 1.0)
+        p *= -lx
+        q *= -ly
+        p += q
+        p += lz
+        p /= norm
+        p -= lz
+        p *= _SHADE_GAIN
+        p += 0.5
+    np.nan_to_num(p, copy=False, nan=0.5)
+    return np.clip(p, 0.0, 1.0, out=p)
 
 
 def false_colour(
@@ -241,27 +250,32 @@ def false_colour(
 ) -> np.ndarray:
     """RGB (H, W, 3) uint8: `values` through `colormap`, NaN in :data:`INVALID_RGB`.
 
-    With `shade_by` (a height map, mm) the colours are hard-light blended with
-    its relief shading (neutral where it is flat), as a map's hill shading.
+    The colour of a value is matplotlib's (its 256-entry table, as
+    ``colormap(unit, bytes=True)``). With `shade_by` (a height map, mm) the
+    colours are hard-light blended with its relief shading (neutral where it
+    is flat), as a map's hill shading.
     """
     from matplotlib import colormaps
 
-    cmap = colormaps[colormap]
+    table = colormaps[colormap](np.linspace(0.0, 1.0, 256), bytes=True)[:, :3]
     invalid = ~np.isfinite(values)
+    index = np.zeros(values.shape, np.uint8)
     if math.isfinite(scale.low):
-        unit = (np.nan_to_num(values, nan=scale.low) - scale.low) / (scale.high - scale.low)
-    else:
-        unit = np.zeros(values.shape)
-    rgb = cmap(np.clip(unit, 0.0, 1.0), bytes=True)[..., :3]
+        unit = np.asarray(values, dtype=np.float32) - np.float32(scale.low)
+        unit *= np.float32(256.0 / (scale.high - scale.low))  # as matplotlib: ⌊x · N⌋
+        np.nan_to_num(unit, copy=False, nan=0.0)
+        np.clip(unit, 0.0, 255.0, out=unit)
+        index = unit.astype(np.uint8)
+        del unit
+    rgb = table[index]
     if shade_by is not None:
-        s = _shade(np.asarray(shade_by, dtype=np.float64), pixel_size_mm).astype(np.float32)
-        c = rgb.astype(np.float32) / 255.0
-        s = s[..., None]
-        # hard light: darker below s = 0.5, lighter above; s = 0.5 leaves c as it is
-        c = np.where(s < 0.5, 2.0 * s * c, 1.0 - 2.0 * (1.0 - s) * (1.0 - c))
-        rgb = np.round(np.clip(c, 0.0, 1.0) * 255.0).astype(np.uint8)
-    else:
-        rgb = np.ascontiguousarray(rgb)
+        s = _shade(shade_by, pixel_size_mm)
+        dark = s < 0.5
+        for ch in range(3):  # hard light: darker below s = 0.5, lighter above, as is at 0.5
+            c = rgb[..., ch].astype(np.float32)
+            c /= 255.0
+            out = np.where(dark, 2.0 * s * c, 1.0 - 2.0 * (1.0 - s) * (1.0 - c))
+            rgb[..., ch] = np.rint(np.clip(out, 0.0, 1.0, out=out) * 255.0)
     rgb[invalid] = INVALID_RGB
     return rgb
 
@@ -311,6 +325,34 @@ def _extent(
     return (-W / 2.0 * dx, W / 2.0 * dx, -H / 2.0 * dy, H / 2.0 * dy)
 
 
+@functools.cache
+def _pixels_artist() -> type:
+    from matplotlib.artist import Artist
+
+    class Pixels(Artist):
+        """An RGB uint8 array drawn 1:1 on the canvas, its lower left corner at (x, y) px."""
+
+        def __init__(self, rgb: np.ndarray, x: int, y: int) -> None:
+            super().__init__()
+            h, w = rgb.shape[:2]
+            rgba = np.empty((h, w, 4), np.uint8)
+            rgba[..., :3] = rgb[::-1]  # the renderer's rows run upward
+            rgba[..., 3] = 255
+            self.rgba, self.x, self.y = rgba, x, y
+            self.set_zorder(0)
+
+        def draw(self, renderer: Any) -> None:
+            gc = renderer.new_gc()
+            renderer.draw_image(gc, self.x, self.y, self.rgba)
+            gc.restore()
+
+    return Pixels
+
+
+def _Pixels(rgb: np.ndarray, x: int, y: int) -> Any:  # noqa: N802 - a class made on first use
+    return _pixels_artist()(rgb, x, y)
+
+
 def finish_map(
     fig: Any,
     ax: Any,
@@ -336,14 +378,30 @@ def finish_map(
     from matplotlib.patches import Rectangle
 
     H, W = rgb.shape[:2]
-    upsampled = ax.get_position().width * fig.get_figwidth() * fig.dpi >= W
-    image = ax.imshow(
-        rgb,
-        extent=_extent((H, W), pixel_size_mm),
-        origin="upper",
-        interpolation="nearest" if upsampled else "antialiased",
-        interpolation_stage="rgba",
+    # the map drawn pixel for pixel at the axes' place on the canvas (matplotlib's
+    # images go through full-size float buffers: 120 MB for a 1200 px map); the
+    # axes, snapped to those pixels and transparent, carry the mm scale over it
+    fw, fh = fig.get_figwidth() * fig.dpi, fig.get_figheight() * fig.dpi
+    box = ax.get_position()
+    x0, y0 = round(box.x0 * fw), round(box.y0 * fh)
+    w, h = max(1, round(box.width * fw)), max(1, round(box.height * fh))
+    ax.set_position((x0 / fw, y0 / fh, w / fw, h / fh))
+    from PIL import Image
+
+    down = w < W or h < H  # by area (box filter); up by repeating pixels
+    drawn = np.asarray(
+        Image.fromarray(rgb).resize(
+            (w, h), Image.Resampling.BOX if down else Image.Resampling.NEAREST
+        )
     )
+    image = _Pixels(drawn, x0, y0)
+    fig.add_artist(image)
+    left, right, bottom, top = _extent((H, W), pixel_size_mm)
+    ax.set_xlim(left, right)
+    ax.set_ylim(bottom, top)
+    ax.set_autoscale_on(False)
+    ax.patch.set_visible(False)
+    ax.set_zorder(1)
     ax.set_xlabel("x (mm)" if pixel_size_mm is not None else "column (px)")
     ax.set_ylabel("y (mm)" if pixel_size_mm is not None else "row (px)")
     if title:
@@ -608,15 +666,17 @@ def write_normals_preview(
         raise InputError(f"`normals` must have shape (H, W, 3); got {shape_str(n.shape)}.")
     _check_no_inf(n, "normals")
     invalid = np.isnan(n).any(axis=2)
-    worst = float(np.abs(np.where(invalid[..., None], 0.0, n)).max())
+    worst = max(float(np.nanmax(np.abs(n[..., k]), initial=0.0)) for k in range(3))
     if worst > 1.0 + 1e-3:
         raise InputError(
             f"`normals` must be unit vectors (components in [-1, 1]); the largest component "
             f"magnitude is {worst:.6g}. Normalise them first."
         )
-    with np.errstate(invalid="ignore"):
-        # the 8-bit encoding, as the previews always stored it
-        rgb = np.round(np.clip(np.nan_to_num(n + 1.0) * 0.5, 0.0, 1.0) * 255.0).astype(np.uint8)
+    rgb = np.empty(n.shape, np.uint8)
+    for k in range(3):  # the 8-bit encoding round(255 (n + 1) / 2), channel by channel
+        channel = np.nan_to_num(n[..., k] + 1.0)
+        channel *= 127.5
+        rgb[..., k] = np.round(np.clip(channel, 0.0, 255.0, out=channel))
     rgb[invalid] = INVALID_RGB
     valid = float((~invalid).mean())
     _map_preview(

@@ -272,6 +272,7 @@ def reconstruct_ring_scan(
             plate_height_mm=float(targets.get("plate_height_mm", 0.0)),
             sphere=sphere,
         )
+        del plate, ball  # the targets' images are done with: 2 x 30 MB at 1.3 MP
         progress(f"reconstructing the part ({solver} solver, {integration} height)")
         rec = reconstruct_ring(
             image,

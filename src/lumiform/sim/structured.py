@@ -511,7 +511,7 @@ def _project(
 
 
 _FINE = 4  # samples per projector pixel of the blurred 1-D profiles
-_BAND_RAYS = 1 << 19  # camera rays traced at once by render_structured (a band of rows)
+_BAND_RAYS = 1 << 17  # camera rays traced at once by render_structured (a band of rows)
 _SIGMA_STEP = 0.25  # projector px between tabulated defocus levels
 
 
