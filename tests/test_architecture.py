@@ -120,3 +120,59 @@ def test_modules_stay_small():
         if n > MAX_LINES and rel not in KERNELS:
             long[rel] = n
     assert not long, f"modules over {MAX_LINES} lines (split them by concept): {long}"
+
+
+def _lazy_packages() -> dict[str, set[str]]:
+    """Each lazy package and the modules its ``if TYPE_CHECKING:`` block names."""
+    from lumiform._lazy import lazy_imports
+
+    found = {}
+    for init in sorted(SRC.glob("**/__init__.py")):
+        submodules, attrs = lazy_imports(init)
+        if submodules or attrs:
+            package = ".".join(("lumiform", *init.parent.relative_to(SRC).parts))
+            found[package] = {f"{package}.{name}" for name in submodules | set(attrs)}
+    return found
+
+
+def test_no_stub_hides_imports_from_the_graph():
+    # grimp (and so import-linter) reads .py files only: imports in a .pyi stub are
+    # edges the contracts never see
+    stubs = sorted(p.relative_to(SRC).as_posix() for p in SRC.rglob("*.pyi"))
+    assert not stubs, f"stubs hide imports from the import graph: {stubs}"
+
+
+def test_the_graph_sees_every_lazy_import(graph):
+    # a package that loads its modules on first use still shows every edge to them:
+    # without these edges the layer, independence and circle checks would pass
+    # over every chain through a package's __init__
+    lazy = _lazy_packages()
+    assert len(lazy) >= 10, f"expected the lazy packages, found {sorted(lazy)}"
+    missing = {
+        package: sorted(modules - graph.find_modules_directly_imported_by(package))
+        for package, modules in lazy.items()
+    }
+    missing = {k: v for k, v in missing.items() if v}
+    assert not missing, f"imports the graph does not see: {missing}"
+
+
+def test_lazy_names_are_the_packages_all():
+    import importlib
+
+    from lumiform._lazy import lazy_imports
+
+    for package in _lazy_packages():
+        module = importlib.import_module(package)
+        init = Path(module.__file__)
+        submodules, attrs = lazy_imports(init)
+        names = submodules | {name for group in attrs.values() for name in group}
+        assert names == set(module.__all__), f"{package}: {sorted(names ^ set(module.__all__))}"
+
+
+def test_lazy_block_refuses_other_statements(tmp_path):
+    from lumiform._lazy import lazy_imports
+
+    init = tmp_path / "__init__.py"
+    init.write_text("if TYPE_CHECKING:\n    import numpy\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="only imports of its own modules"):
+        lazy_imports(init)

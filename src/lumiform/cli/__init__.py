@@ -36,8 +36,13 @@ app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
 
 # the help's panels (set up / measure / inspect / station / files): one table for
 # every command, whichever module registers it (lumiform.cli._app.PANELS)
-for _info in [*app.registered_commands, *app.registered_groups]:
-    _name = _info.name or typer.main.get_command_name(_info.callback.__name__)  # type: ignore[union-attr]
+_infos: list[typer.models.CommandInfo | typer.models.TyperInfo] = [
+    *app.registered_commands,
+    *app.registered_groups,
+]
+for _info in _infos:
+    _callback = _info.callback
+    _name = _info.name or typer.main.get_command_name(getattr(_callback, "__name__", ""))
     _info.rich_help_panel = PANEL_OF.get(_name, _info.rich_help_panel)
 add_missing_examples(app)
 

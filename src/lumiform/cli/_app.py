@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from typer.core import TyperGroup
 
+from lumiform.cli._console import err_console, out_console
 from lumiform.cli._vocabulary import Verdict, example
 
 #: The panels of ``lumiform --help``, in order, and the commands in each.
@@ -59,9 +59,6 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-
-out_console = Console()
-err_console = Console(stderr=True)
 
 
 def note(message: str) -> None:

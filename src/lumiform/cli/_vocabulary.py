@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args
 
 import typer
 
+from lumiform.cli._console import err_console
 from lumiform.errors import InputError
 
 __all__ = [
@@ -100,8 +101,6 @@ def example(*lines: str) -> str:
 def _warn_former(name: str, now: str) -> Any:
     def warn(value: Any) -> Any:
         if value is not None:
-            from lumiform.cli._app import err_console
-
             err_console.print(
                 f"[yellow]warning:[/] {name} is a former name, accepted until the next "
                 f"release; use {now}.",
@@ -131,7 +130,7 @@ def renamed(value: Any, former_value: Any, *, default: Any, now: str, name: str)
     return former_value
 
 
-def check_choice(value: str, kind: Any, option: str) -> str:
+def check_choice(value: str, kind: Any, option: str) -> Any:
     """`value` if it is one of the choices of `kind`, else an error listing them."""
     valid = choices(kind)
     if value not in valid:

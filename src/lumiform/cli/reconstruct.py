@@ -52,8 +52,7 @@ def reconstruct_ps(
         PsIntegration,
         typer.Option(
             help="Normals to height: dct (default), poisson (masked, exact on the part), "
-            "fft (Frankot–Chellappa), bilateral (keeps depth edges; slow: about a minute "
-            "per megapixel)."
+            "fft (Frankot–Chellappa), bilateral (keeps depth edges; by far the slowest)."
         ),
     ] = "dct",
     known_height_mm: Annotated[

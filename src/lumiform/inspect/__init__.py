@@ -14,6 +14,97 @@ capability, CAD reference. Nothing here reads or writes a file:
 :mod:`lumiform.report` writes reports.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        cad,
+        capability,
+        defects,
+        inspection,
+        recipe,
+        recipe_parse,
+        rig_check,
+        verdict,
+    )
+    from .compare import (
+        Alignment,
+        Comparison,
+        GoldenModel,
+        align,
+        apply_alignment,
+        build_golden_model,
+        compare,
+    )
+    from .defects import (
+        DEFECT_KINDS,
+        Defect,
+        find_defects,
+    )
+    from .inspection import (
+        inspect_heightmap,
+    )
+    from .recipe import (
+        MODALITIES,
+        TOOLS,
+        DefectRule,
+        MeasurementSpec,
+        Recipe,
+        ReferenceSpec,
+        RigSpec,
+    )
+    from .recipe_parse import (
+        parse_recipe,
+    )
+    from .rig_check import (
+        check_rig,
+    )
+    from .verdict import (
+        RESULT_FORMAT,
+        InspectionResult,
+        Judgement,
+        judge,
+        rejudge,
+        take_measurements,
+    )
+
+__all__ = [
+    "DEFECT_KINDS",
+    "MODALITIES",
+    "RESULT_FORMAT",
+    "TOOLS",
+    "Alignment",
+    "Comparison",
+    "Defect",
+    "DefectRule",
+    "GoldenModel",
+    "InspectionResult",
+    "Judgement",
+    "MeasurementSpec",
+    "Recipe",
+    "ReferenceSpec",
+    "RigSpec",
+    "align",
+    "apply_alignment",
+    "build_golden_model",
+    "cad",
+    "capability",
+    "check_rig",
+    "compare",
+    "defects",
+    "find_defects",
+    "inspect_heightmap",
+    "inspection",
+    "judge",
+    "parse_recipe",
+    "recipe",
+    "recipe_parse",
+    "rejudge",
+    "rig_check",
+    "take_measurements",
+    "verdict",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -15,6 +15,135 @@ rename), so a crash never leaves a half-written file that looks complete.
 Temporary names start with ``.`` and contain ``.tmp``.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        cad,
+        calibration,
+        diligent,
+        formats,
+        gwyddion,
+        heightmap,
+        images,
+        iso_formats,
+        meshes,
+        previews,
+        procam,
+        profiles,
+        scan,
+        text_formats,
+    )
+    from ._atomic import (
+        atomic_file,
+        atomic_folder,
+        atomic_write_bytes,
+        check_new_path,
+    )
+    from .calibration import (
+        read_camera_calibration,
+        write_camera_calibration,
+    )
+    from .diligent import (
+        DiligentObject,
+        read_diligent,
+    )
+    from .formats import (
+        PLY_KINDS,
+        convert,
+        read_heightmap,
+        read_heightmap_csv,
+        read_heightmap_gwy,
+        read_heightmap_sdf,
+        read_heightmap_x3p,
+        read_heightmap_xyz,
+        write_heightmap,
+        write_heightmap_csv,
+        write_heightmap_gwy,
+        write_heightmap_sdf,
+        write_heightmap_x3p,
+        write_heightmap_xyz,
+        write_ply,
+        write_stl,
+    )
+    from .heightmap import (
+        read_heightmap_tiff,
+        write_heightmap_tiff,
+    )
+    from .images import (
+        read_image,
+        read_images,
+        write_image,
+    )
+    from .previews import (
+        write_calibration_residual_plot,
+        write_gray_preview,
+        write_height_preview,
+        write_normals_preview,
+    )
+    from .profiles import (
+        read_profile_csv,
+        write_profile_csv,
+    )
+    from .scan import (
+        read_scan,
+        write_scan,
+    )
+
+__all__ = [
+    "PLY_KINDS",
+    "DiligentObject",
+    "atomic_file",
+    "atomic_folder",
+    "atomic_write_bytes",
+    "cad",
+    "calibration",
+    "check_new_path",
+    "convert",
+    "diligent",
+    "formats",
+    "gwyddion",
+    "heightmap",
+    "images",
+    "iso_formats",
+    "meshes",
+    "previews",
+    "procam",
+    "profiles",
+    "read_camera_calibration",
+    "read_diligent",
+    "read_heightmap",
+    "read_heightmap_csv",
+    "read_heightmap_gwy",
+    "read_heightmap_sdf",
+    "read_heightmap_tiff",
+    "read_heightmap_x3p",
+    "read_heightmap_xyz",
+    "read_image",
+    "read_images",
+    "read_profile_csv",
+    "read_scan",
+    "scan",
+    "text_formats",
+    "write_calibration_residual_plot",
+    "write_camera_calibration",
+    "write_gray_preview",
+    "write_height_preview",
+    "write_heightmap",
+    "write_heightmap_csv",
+    "write_heightmap_gwy",
+    "write_heightmap_sdf",
+    "write_heightmap_tiff",
+    "write_heightmap_x3p",
+    "write_heightmap_xyz",
+    "write_image",
+    "write_normals_preview",
+    "write_ply",
+    "write_profile_csv",
+    "write_scan",
+    "write_stl",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)

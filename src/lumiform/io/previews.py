@@ -185,7 +185,7 @@ def preview_scale(
     >>> s.low, s.high, s.data_max, round(s.above, 3), s.extend
     (0.0, 1.5, 2.0, 0.333, 'max')
     """
-    pixel_valid = np.isfinite(values) if values.ndim == 2 else np.isfinite(values).all(axis=2)
+    pixel_valid = np.isfinite(values).all(axis=2) if values.ndim == 3 else np.isfinite(values)
     finite = values[np.isfinite(values)]
     valid = float(pixel_valid.mean()) if pixel_valid.size else 0.0
     if value_range is not None:
@@ -224,7 +224,7 @@ def _shade(z: np.ndarray, pixel_size_mm: tuple[float, float] | None) -> np.ndarr
     az, alt = np.deg2rad(_LIGHT_AZIMUTH_DEG), np.deg2rad(_LIGHT_ALTITUDE_DEG)
     lx, ly, lz = np.cos(alt) * np.cos(az), np.cos(alt) * np.sin(az), np.sin(alt)
     with np.errstate(invalid="ignore"):
-        dz_row, p = np.gradient(np.asarray(z, dtype=np.float32), dy, dx)
+        dz_row, p = (np.asarray(g) for g in np.gradient(np.asarray(z, dtype=np.float32), dy, dx))
         q = np.negative(dz_row, out=dz_row)  # ∂z/∂y with y up; p = ∂z/∂x
         # n·l with n = (−p, −q, 1)/|…|, then 0.5 + gain (n·l − n_flat·l)
         norm = np.sqrt(p * p + q * q + 1.0)
@@ -574,10 +574,12 @@ def write_height_preview(
     """
     target = _check_png(path)
     check_choice(colormap, COLORMAPS, "colormap")
+    px: tuple[float, float] | None
     if isinstance(heightmap, HeightMap):
-        z, px, unit = np.asarray(heightmap.z_mm, dtype=np.float64), heightmap.pixel_size_mm, "mm"
+        z, px = np.asarray(heightmap.z_mm, dtype=np.float64), heightmap.pixel_size_mm
     else:
-        z, px, unit = as_float(heightmap, "heightmap"), _pixel_size(pixel_size_mm), "mm"
+        z, px = as_float(heightmap, "heightmap"), _pixel_size(pixel_size_mm)
+    unit = "mm"
     if z.ndim != 2 or 0 in z.shape:
         raise InputError(f"`heightmap` must have shape (H, W); got {shape_str(z.shape)}.")
     _check_no_inf(z, "heightmap")

@@ -10,6 +10,49 @@
 Normal integration, shared with the colour ring, is :mod:`lumiform.integrate`.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        nearlight,
+        shadows,
+        solvers,
+    )
+    from .nearlight import (
+        NearLightResult,
+        check_led_model,
+        check_light_positions,
+        led_factors,
+        solve_near,
+    )
+    from .shadows import (
+        ShadowHeights,
+        heights_from_shadows,
+    )
+    from .solvers import (
+        METHODS,
+        PhotometricResult,
+        check_light_geometry,
+        solve,
+    )
+
+__all__ = [
+    "METHODS",
+    "NearLightResult",
+    "PhotometricResult",
+    "ShadowHeights",
+    "check_led_model",
+    "check_light_geometry",
+    "check_light_positions",
+    "heights_from_shadows",
+    "led_factors",
+    "nearlight",
+    "shadows",
+    "solve",
+    "solve_near",
+    "solvers",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -19,6 +19,57 @@ Every function takes plain data and returns frozen records; options that change
 a result are recorded in the height map's ``meta``.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        batch,
+        demo,
+        inspection,
+        inspection_demo,
+        ps,
+        reconstruct,
+        ring,
+        sl,
+    )
+    from .demo import (
+        DemoResult,
+        run_demo,
+    )
+    from .inspection import (
+        inspect_source,
+    )
+    from .ps import (
+        PsReconstruction,
+        light_directions,
+        measurement_table,
+        reconstruct_ps,
+        write_reconstruction,
+    )
+    from .reconstruct import (
+        reconstruct_heightmap,
+    )
+
+__all__ = [
+    "DemoResult",
+    "PsReconstruction",
+    "batch",
+    "demo",
+    "inspect_source",
+    "inspection",
+    "inspection_demo",
+    "light_directions",
+    "measurement_table",
+    "ps",
+    "reconstruct",
+    "reconstruct_heightmap",
+    "reconstruct_ps",
+    "ring",
+    "run_demo",
+    "sl",
+    "write_reconstruction",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -13,6 +13,33 @@ Pure functions: :func:`lumiform.report.write.write_report` writes the page and
 its figures folder atomically.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        figures,
+        html,
+        interactive,
+        write,
+    )
+    from .figures import (
+        ReportFigures,
+        render_figures,
+    )
+    from .html import (
+        build_report_html,
+    )
+
+__all__ = [
+    "ReportFigures",
+    "build_report_html",
+    "figures",
+    "html",
+    "interactive",
+    "render_figures",
+    "write",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)

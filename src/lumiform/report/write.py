@@ -110,7 +110,8 @@ def write_report(
         If `path` does not end in ``.html``/``.htm``, or the page or the folder
         cannot be written (nothing new is left behind).
     """
-    from lumiform.report import build_report_html, render_figures
+    from lumiform.report.figures import render_figures
+    from lumiform.report.html import build_report_html
 
     target = Path(path)
     if target.suffix.lower() not in (".html", ".htm"):

@@ -688,13 +688,21 @@ def render_structured(
         if rig.blur_px > 0:
             signal = scipy.ndimage.gaussian_filter(signal, rig.blur_px, mode="nearest")
         frames.append(cam.expose(signal, rng))
-    # Truth at pixel centres.
-    h0, _, hit0, obj0 = world.intersect(xc, yc, zc)
-    h0 = np.where(hit0, h0, np.nan)
-    s0 = _scale(np.nan_to_num(h0), zc)
-    pts0 = np.stack([xc * s0, yc * s0, h0], axis=-1)
-    u_t, v_t = _project(rig, patterns.shape, pts0[..., 0], pts0[..., 1], h0)
-    shadow0 = world.shadowed(np.nan_to_num(pts0), qp) & hit0
+    # Truth at pixel centres, in bands of rows too (each step is per pixel)
+    h0 = np.empty((height, width))
+    pts0 = np.empty((height, width, 3))
+    u_t, v_t = np.empty((height, width)), np.empty((height, width))
+    hit0, obj0, shadow0 = (np.empty((height, width), bool) for _ in range(3))
+    rows = max(1, _BAND_RAYS // width)
+    for r0 in range(0, height, rows):
+        b = slice(r0, min(height, r0 + rows))
+        hb, _, hit_b, obj_b = world.intersect(xc[b], yc[b], zc)
+        hb = np.where(hit_b, hb, np.nan)
+        s0 = _scale(np.nan_to_num(hb), zc)
+        pts = np.stack([xc[b] * s0, yc[b] * s0, hb], axis=-1)
+        u_t[b], v_t[b] = _project(rig, patterns.shape, pts[..., 0], pts[..., 1], hb)
+        shadow0[b] = world.shadowed(np.nan_to_num(pts), qp) & hit_b
+        h0[b], pts0[b], hit0[b], obj0[b] = hb, pts, hit_b, obj_b
     if patterns.axis == "x":
         truth = u_t
     elif patterns.axis == "y":

@@ -16,6 +16,73 @@ pipeline, reports and the station. Every reader raises
 the fix; every file is written atomically.
 """
 
-import lazy_loader as _lazy
+from typing import TYPE_CHECKING
 
-__getattr__, __dir__, __all__ = _lazy.attach_stub(__name__, __file__)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        backends,
+        export,
+        files,
+        postgres,
+        sql,
+        sqlite,
+    )
+    from .backends import (
+        DEFAULT_STORE,
+        default_store,
+        open_store,
+    )
+    from .export import (
+        write_results_csv,
+    )
+    from .files import (
+        read_golden_model,
+        read_recipe,
+        read_reference,
+        read_result,
+        reference_for,
+        result_json,
+        write_golden_model,
+        write_result,
+    )
+    from .sql import (
+        APPLICATION_ID,
+        SCHEMA_VERSION,
+        Store,
+        StoredInspection,
+    )
+    from .sqlite import (
+        ResultStore,
+        SQLiteStore,
+    )
+
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_STORE",
+    "SCHEMA_VERSION",
+    "ResultStore",
+    "SQLiteStore",
+    "Store",
+    "StoredInspection",
+    "backends",
+    "default_store",
+    "export",
+    "files",
+    "open_store",
+    "postgres",
+    "read_golden_model",
+    "read_recipe",
+    "read_reference",
+    "read_result",
+    "reference_for",
+    "result_json",
+    "sql",
+    "sqlite",
+    "write_golden_model",
+    "write_result",
+    "write_results_csv",
+]
+
+__getattr__, __dir__ = attach(__name__, __file__)
