@@ -71,8 +71,8 @@ PsSolver = Literal["ls", "robust", "trimmed"]
 PsIntegration = Literal["dct", "poisson", "fft", "bilateral"]
 #: Colour-ring solvers (``lumiform.pipeline.ring.SOLVERS``).
 RingSolver = Literal["fast", "pixel", "region"]
-#: Colour-ring height from tilt.
-RingIntegration = Literal["polar", "eikonal"]
+#: Colour-ring height from tilt (``lumiform.colorring.INTEGRATIONS``).
+RingIntegration = Literal["auto", "poisson", "eikonal", "polar"]
 RingSense = Literal["convex", "concave"]
 #: Colour lights of the ring simulation (``lumiform.pipeline.ring.MODES``).
 RingLights = Literal["ring", "sectors"]

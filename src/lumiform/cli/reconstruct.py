@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape as rich_escape
 
 from lumiform.cli._app import OutDir, Overwrite, _print_table, note, out_console, progress
 from lumiform.cli._vocabulary import (
@@ -149,11 +150,15 @@ def reconstruct_ring_cmd(
     ] = "fast",
     integration: Annotated[
         RingIntegration,
-        typer.Option(help="polar (parts symmetric about the axis) or eikonal (any footprint)."),
-    ] = "polar",
+        typer.Option(
+            help="auto (the candidate whose image fits best), poisson, eikonal (any "
+            "footprint) or polar (parts symmetric about the axis)."
+        ),
+    ] = "auto",
     sense: Annotated[
-        RingSense, typer.Option(help="With eikonal: the part is convex or concave.")
-    ] = "convex",
+        RingSense | None,
+        typer.Option(help="With --integration eikonal only: the part is convex or concave."),
+    ] = None,
     overwrite: Overwrite = False,
 ) -> None:
     """Calibrate the ring light from the scan's targets and reconstruct the part's height."""
@@ -173,4 +178,6 @@ def reconstruct_ring_cmd(
     if "true_height_mm" in info:
         line += f" (true {info['true_height_mm']:.4f} mm, error {info['error_pct']:+.2f} %)"
     out_console.print(line)
+    if info.get("calibration_warning"):
+        note(f"[yellow]warning:[/] {rich_escape(info['calibration_warning'])}")
     note(f"wrote {out}")

@@ -6,7 +6,8 @@ rings; each channel's gray value depends on the local tilt and height.
 * :mod:`~lumiform.colorring.model` — the seed's per-pixel model (Eqs. 3–15)
   and the ring-integrated model, their Jacobian and conditioning;
 * :mod:`~lumiform.colorring.solvers` — per-pixel and region-segmented solvers;
-* :mod:`~lumiform.colorring.height` — height from the tilt field (polar or eikonal);
+* :mod:`~lumiform.colorring.height` — height from the tilt field (polar, eikonal or
+  least squares with direction iterations);
 * :mod:`~lumiform.colorring.table` — the calibrated lookup table and its inversion;
 * :mod:`~lumiform.colorring.reconstruct` — the fast reconstruction of a part;
 * :mod:`~lumiform.colorring.calibration` — the calibrated ring (a record);
@@ -36,6 +37,7 @@ if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import gr
     )
     from .height import (
         height_from_tilt,
+        refine_directions,
     )
     from .model import (
         MODELS,
@@ -44,12 +46,16 @@ if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import gr
         Conditioning,
         conditioning,
         forward_model,
+        forward_model_3d,
         model_jacobian,
     )
     from .reconstruct import (
+        INTEGRATIONS,
         SOLVERS,
+        PartOutline,
         RingReconstruction,
         part_footprint,
+        part_outline,
         reconstruct_ring,
     )
     from .sectors import (
@@ -76,12 +82,14 @@ if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import gr
     )
 
 __all__ = [
+    "INTEGRATIONS",
     "MODELS",
     "RING_NODES",
     "SOLVERS",
     "ColorRingResult",
     "ColorRingRig",
     "Conditioning",
+    "PartOutline",
     "RingCalibration",
     "RingReconstruction",
     "RingTable",
@@ -93,6 +101,7 @@ __all__ = [
     "focal_length_mm",
     "focus_height_mm",
     "forward_model",
+    "forward_model_3d",
     "height",
     "height_from_tilt",
     "invert_table",
@@ -100,9 +109,11 @@ __all__ = [
     "model",
     "model_jacobian",
     "part_footprint",
+    "part_outline",
     "reconstruct",
     "reconstruct_ring",
     "reconstruct_sectors",
+    "refine_directions",
     "sectors",
     "segment_regions",
     "solve_fast",
