@@ -40,6 +40,7 @@ from lumiform.inspect.recipe import (
     Region,
     RigSpec,
 )
+
 __all__ = ["parse_recipe"]
 
 
