@@ -83,6 +83,9 @@ STARTUP = [  # (what, arguments of `lumiform`, expected exit status)
     ("capture: rig file missing", "capture --rig {missing}.toml --out {work}/c", 2),
     ("convert: map missing", "convert {missing}.tiff {work}/x.stl", 2),
     ("measure: map missing", "measure {missing}.tiff", 2),
+    ("rig show: rig file missing", "rig show {missing}.toml", 2),
+    ("run: recipe missing", "run --rig {missing}.toml --recipe {missing}.toml", 2),
+    ("teach: no good parts", "teach", 2),
 ]
 
 MEMORY = [  # (what, arguments of `lumiform`), run in order in one folder

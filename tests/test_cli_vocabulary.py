@@ -65,6 +65,7 @@ def test_choices_are_the_packages_registries():
     from lumiform.pipeline import ring
     from lumiform.sim.parts import SEED_SAMPLES
     from lumiform.sim.structured import SCENES
+    from lumiform.station import run
 
     choices = _vocabulary.choices
     assert choices(_vocabulary.Part) == tuple(lf.sim.PARTS)
@@ -75,6 +76,9 @@ def test_choices_are_the_packages_registries():
     assert set(choices(_vocabulary.RingSolver)) == set(ring.SOLVERS)
     assert set(choices(_vocabulary.RingLights)) == set(ring.MODES)
     assert set(choices(_vocabulary.Scheme)) == set(lf.structured.SCHEMES)
+    assert set(choices(_vocabulary.RingIntegration)) == set(lf.colorring.INTEGRATIONS)
+    assert set(choices(_vocabulary.PartIdFrom)) == set(run.PART_ID_SOURCES)
+    assert set(choices(_vocabulary.ReportFor)) == set(run.REPORT_MODES)
 
 
 @pytest.mark.parametrize("path", sorted(COMMANDS), ids=" ".join)
@@ -142,6 +146,12 @@ def test_help_and_input_errors_import_no_heavy_library(tmp_path):
         ["convert", missing + ".tiff", str(tmp_path / "x.stl")],
         ["sl", "patterns", "--scheme", "moire", "--out", str(tmp_path / "p")],
         ["demo", "inspektion"],
+        ["rig", "show", missing + ".toml"],
+        ["recipe", "check", missing + ".toml"],
+        ["teach"],
+        ["run", "--rig", missing + ".toml", "--recipe", missing + ".toml"],
+        ["run", "--report", "some"],
+        ["calibrate", "lights", "--rig", missing + ".toml"],
     ]
     code = (
         "import sys, json\n"
@@ -200,17 +210,26 @@ RECIPE = (
 def json_cases(tmp_path_factory):
     """Arguments of every command that has --json, on small inputs (one store for all)."""
     from lumiform import sim
+    from lumiform.station import teach_from_rig, write_rig_template
+    from lumiform.station.calibrations import calibrate_lights, calibrate_reference_plane
     from lumiform.types import HeightMap
 
     root = tmp_path_factory.mktemp("json")
     parts = root / "parts"
     parts.mkdir()
     truth = sim.render_truth("plate", (120, 120), (0.5, 0.5))
-    for name in ("a", "b"):
+    for name in ("a", "b", "c"):
         lio.write_heightmap_tiff(parts / f"{name}.tiff", HeightMap(truth.height_mm, (0.5, 0.5)))
     (root / "plate.toml").write_text(RECIPE)
     store = str(root / "results.db")
     recipe = str(root / "plate.toml")
+    # a small calibrated station (a quarter of the seed camera) and its taught part
+    rig = write_rig_template(root / "rig.toml", width_px=324, height_px=242, pixel_size_mm=0.3)
+    calibrate_lights(rig)
+    calibrate_reference_plane(rig, board="9x6", square_mm=5.0, known_height_mm=25.0)
+    part = root / "part.toml"
+    teach_from_rig(rig, part, count=3)
+    good = [str(parts / f"{name}.tiff") for name in ("a", "b", "c")]
     return root, {
         ("inspect",): ["inspect", str(parts / "a.tiff"), "--recipe", recipe, "--store", store],
         ("inspect-batch",): ["inspect-batch", str(parts), "--recipe", recipe, "--store", store],
@@ -219,6 +238,14 @@ def json_cases(tmp_path_factory):
         ("measure",): ["measure", str(parts / "a.tiff"), "--params", "volume"],
         ("demo",): ["demo", "--part", "pyramid-20"],
         ("demo", "inspection"): ["demo", "inspection", "--count", "1", "--out", "demo-insp"],
+        ("rig", "show"): ["rig", "show", str(rig)],
+        ("teach",): ["teach", *good, "--out", str(root / "plate-taught.toml")],
+        ("recipe", "check"): ["recipe", "check", str(part), "--rig", str(rig)],
+        ("recipe", "versions"): ["recipe", "versions", str(part)],
+        ("run",): [
+            *("run", "--rig", str(rig), "--recipe", str(part), "--count", "1"),
+            *("--store", store, "--out", str(root / "run")),
+        ],
     }
 
 

@@ -40,9 +40,11 @@ if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import gr
         simulated,
     )
     from .capture import (
+        calibration_meta,
         capture,
         capture_from_rig_file,
         capture_scan,
+        with_rig_calibration,
     )
     from .devices import (
         Device,
@@ -150,6 +152,7 @@ __all__ = [
     "TargetStage",
     "TriggerLine",
     "WindowProjector",
+    "calibration_meta",
     "capture",
     "capture_from_rig_file",
     "capture_ps",
@@ -181,6 +184,7 @@ __all__ = [
     "sim_modalities",
     "simulated",
     "simulated_rig",
+    "with_rig_calibration",
 ]
 
 __getattr__, __dir__ = attach(__name__, __file__)

@@ -23,6 +23,7 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     results,
     simulate,
     sl,
+    station,
 )
 from lumiform.cli._app import PANEL_OF, app, err_console
 from lumiform.cli._examples import add_missing_examples
@@ -33,6 +34,8 @@ app.add_typer(results.results_app, name="results")
 app.add_typer(sl.sl_app, name="sl")
 app.add_typer(calibrate.calibrate_app, name="calibrate")
 app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
+app.add_typer(station.rig_app, name="rig")
+app.add_typer(station.recipe_app, name="recipe")
 
 # the help's panels (set up / measure / inspect / station / files): one table for
 # every command, whichever module registers it (lumiform.cli._app.PANELS)
@@ -64,6 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("aborted")
         return 130
+    except KeyboardInterrupt:
+        err_console.print(
+            "[bold red]error:[/] interrupted (a second Ctrl-C): the part in progress was not "
+            "recorded; every part shown before is. Run again for the rest.",
+            highlight=False,
+        )
+        return 2
     except typer.TyperException as err:  # usage errors: wrong option, missing argument
         show = getattr(err, "show", None)
         if callable(show):

@@ -21,6 +21,7 @@ from typer.core import TyperGroup
 
 from lumiform.cli._console import err_console, out_console
 from lumiform.cli._vocabulary import Verdict, example
+from lumiform.errors import InputError
 
 #: The panels of ``lumiform --help``, in order, and the commands in each.
 PANELS: dict[str, tuple[str, ...]] = {
@@ -64,6 +65,14 @@ app = typer.Typer(
 def note(message: str) -> None:
     """Tell the user something that is not the result (a file written): stderr."""
     err_console.print(message, highlight=False, soft_wrap=True)
+
+
+def check_file(path: Path, what: str) -> Path:
+    """`path` if it is a file, else the one-line input error (before any heavy import)."""
+    if not path.is_file():
+        state = "is a folder" if path.is_dir() else "not found"
+        raise InputError(f"{what} {state}: {path}. Check the path and the file name.")
+    return path
 
 
 def print_json(payload: Any) -> None:

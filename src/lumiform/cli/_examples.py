@@ -28,13 +28,6 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
         "lumiform calibrate camera photos/*.png --board 9x6 --square-mm 25 --out camera.toml",
         "lumiform calibrate procam captures/ --projector 1024x768 --board 9x7 --square-mm 75",
     ),
-    "calibrate camera": (
-        "lumiform calibrate camera photos/*.png --board 9x6 --square-mm 25 --out camera.toml",
-    ),
-    "calibrate procam": (
-        "lumiform calibrate procam captures/ --projector 1024x768 --board 9x7 --square-mm 75 "
-        "--out procam.toml",
-    ),
 }
 
 

@@ -24,8 +24,10 @@ __all__ = [
     "Axis",
     "LightModel",
     "Part",
+    "PartIdFrom",
     "PsIntegration",
     "PsSolver",
+    "ReportFor",
     "RingCamera",
     "RingIntegration",
     "RingLights",
@@ -81,6 +83,10 @@ RingCamera = Literal["bayer", "3ccd"]
 #: Projector pattern schemes (``lumiform.structured.SCHEMES``) and coding axes.
 Scheme = Literal["seed", "gray", "phase"]
 Axis = Literal["x", "y", "xy"]
+#: Where ``lumiform run`` takes each part's id (``lumiform.station.run.PART_ID_SOURCES``).
+PartIdFrom = Literal["serial", "counter", "prompt"]
+#: Which parts of a run get a report (``lumiform.station.run.REPORT_MODES``).
+ReportFor = Literal["fail", "all", "none"]
 Verdict = Literal["PASS", "FAIL"]
 
 

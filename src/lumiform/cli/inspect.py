@@ -6,6 +6,8 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape as rich_escape
+from rich.table import Table
 
 from lumiform.cli._app import (
     JsonFlag,
@@ -83,6 +85,8 @@ def inspect_part(
     else:
         colour = "green" if result.verdict == "PASS" else "red"
         out_console.print(f"[bold {colour}]{result.verdict}[/] — recipe {rec.content_hash[:19]}")
+        for reason in result.reasons:
+            out_console.print(f"  {rich_escape(reason)}", highlight=False, soft_wrap=True)
     raise typer.Exit(result.exit_code)
 
 
@@ -154,7 +158,6 @@ def inspect_batch(
     if as_json:
         print_json(batch.to_dict())
         raise typer.Exit(batch.exit_code)
-    from rich.table import Table
 
     view = Table(title=f"{len(batch.items)} part(s) — {recipe.name}")
     view.add_column("Part")
