@@ -150,7 +150,7 @@ def test_help_and_input_errors_import_no_heavy_library(tmp_path):
         ["recipe", "check", missing + ".toml"],
         ["teach"],
         ["run", "--rig", missing + ".toml", "--recipe", missing + ".toml"],
-        ["run", "--report", "some"],
+        ["run", "--reports", "some"],
         ["calibrate", "lights", "--rig", missing + ".toml"],
     ]
     code = (

@@ -766,3 +766,34 @@ class TestMeasureReport:
             measure_report(hm, robust=True)
         with pytest.raises(InputError, match="`edge_mm` = 100 leaves no pixel"):
             measure_report(hm, edge_mm=100)
+
+
+def test_minimum_zone_on_a_working_set_equals_the_programme_over_every_pixel():
+    # the cutting-plane solve is exact: the same zone as the linear programme on all
+    # pixels (12 000 pixels: more than the first working set of 4 000)
+    from scipy import optimize
+
+    rng = np.random.default_rng(7)
+    y, x = np.mgrid[0:100, 0:120] * 0.1
+    z = 0.002 * x - 0.001 * y + 0.003 * np.sin(x) * np.cos(2 * y) + rng.normal(0, 1e-4, x.shape)
+    hm = HeightMap(z, (0.1, 0.1))
+    mz = flatness(hm, method="minimum-zone")
+    xs, ys = hm.coordinates_mm()
+    xs, ys, zz = xs.ravel(), ys.ravel(), z.ravel()
+    n = zz.size
+    a_ub = np.block(
+        [
+            [-xs[:, None], -ys[:, None], -np.ones((n, 1)), -np.ones((n, 1))],
+            [xs[:, None], ys[:, None], np.ones((n, 1)), np.zeros((n, 1))],
+        ]
+    )
+    full = optimize.linprog(
+        [0, 0, 0, 1],
+        A_ub=a_ub,
+        b_ub=np.concatenate([-zz, zz]),
+        bounds=[(None, None)] * 3 + [(0, None)],
+        method="highs",
+    )
+    assert mz.flatness_mm == pytest.approx(full.x[3], abs=1e-9)
+    flat = flatness(HeightMap(np.zeros((30, 30)), (0.1, 0.1)), method="minimum-zone")
+    assert flat.flatness_mm == pytest.approx(0.0, abs=1e-12)

@@ -331,7 +331,7 @@ def test_ctrl_c_finishes_the_part_and_stops(tmp_path, station):
 
     store = tmp_path / "r.db"
     cmd = [sys.executable, "-m", "lumiform.cli", "run", "--rig", str(station["rig"])]
-    cmd += ["--recipe", str(station["recipe"]), "--count", "40", "--report", "none"]
+    cmd += ["--recipe", str(station["recipe"]), "--count", "40", "--reports", "none"]
     cmd += ["--store", str(store)]
     env = {**os.environ, "COLUMNS": "200"}
     pipe = subprocess.PIPE

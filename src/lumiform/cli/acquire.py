@@ -82,6 +82,7 @@ def capture(
             overwrite=overwrite,
             present_target=present,
             progress=step,
+            config=config,  # its calibrations go into scan.toml
         )
     retries = result.scan.meta.get("acquisition", {}).get("retries", 0)
     note(f"wrote scan {result.path} ({retries} retries)")

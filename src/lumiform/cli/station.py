@@ -11,6 +11,7 @@ import typer
 from rich.table import Table
 
 from lumiform.cli._app import (
+    Overwrite,
     app,
     check_file,
     err_console,
@@ -19,7 +20,14 @@ from lumiform.cli._app import (
     print_json,
     progress,
 )
-from lumiform.cli._vocabulary import PartIdFrom, ReportFor, example
+from lumiform.cli._vocabulary import (
+    PartIdFrom,
+    ReportFor,
+    check_choice,
+    example,
+    former,
+    renamed,
+)
 from lumiform.errors import InputError
 
 rig_app = typer.Typer(
@@ -65,11 +73,12 @@ def rig_init(
     name: Annotated[
         str, typer.Option("--name", help="[rig] name. Example: --name 'line 3'")
     ] = "simulated station",
+    overwrite: Overwrite = False,
 ) -> None:
     """Write a starter rig file: the simulated photometric-stereo station."""
     from lumiform.station import write_rig_template
 
-    write_rig_template(rig, rig_name=name)
+    write_rig_template(rig, rig_name=name, overwrite=overwrite)
     note(f"wrote {rig}; next: lumiform calibrate lights --rig {rig}")
 
 
@@ -100,6 +109,7 @@ def rig_show(
             f"(camera {status.devices.get('camera')}, light {status.devices.get('light')}; "
             f"stale after {'—' if age is None else f'{age:g} days'})",
             highlight=False,
+            soft_wrap=True,
         )
         view = Table()
         for col in (
@@ -298,10 +308,14 @@ def recipe_show(
     out: Annotated[
         Path, typer.Option("--out", help="The PNG to write. Example: --out regions.png")
     ],
+    overwrite: Overwrite = False,
 ) -> None:
     """Draw the measurement and defect regions on the reference height map (mm axes)."""
     check_file(recipe, "recipe file")
+    from lumiform.io import check_new_path
     from lumiform.station.recipes import draw_recipe
+
+    check_new_path(out, overwrite=overwrite)
 
     draw_recipe(recipe, out)
     note(f"wrote {out}")
@@ -393,9 +407,9 @@ def run_cmd(
     out: Annotated[Path, typer.Option("--out", help="Folder for reports and kept scans.")] = Path(
         "lumiform-run"
     ),
-    report: Annotated[
+    reports: Annotated[
         ReportFor,
-        typer.Option("--report", help="Write a report for the failed parts, all or none."),
+        typer.Option("--reports", help="Write a report for the failed parts, all or none."),
     ] = "fail",
     operator: Annotated[
         str | None, typer.Option("--operator", help="Recorded with every part.")
@@ -408,6 +422,7 @@ def run_cmd(
     ] = False,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulated line.")] = 0,
     as_json: JsonOption = False,
+    report: Annotated[str | None, former("--report", "--reports")] = None,
 ) -> None:
     """The production loop: capture, reconstruct, inspect, store and report part after part.
 
@@ -415,6 +430,11 @@ def run_cmd(
     finishes the current part and stops (exit 2: the run is incomplete).
     Exit 0 when every part passed, 1 when any failed.
     """
+    report = check_choice(
+        renamed(reports, report, default="fail", now="--reports", name="--report"),
+        ReportFor,
+        "--reports",
+    )
     if (rig is None) != (recipe is None):
         raise InputError("give both --rig and --recipe, or neither (the built-in station).")
     if part_id is not None and repeat is None:
@@ -462,6 +482,7 @@ def run_cmd(
                     f"{station.recipe.name!r} ({station.recipe.content_hash[:19]}), store "
                     f"{station.store_location}",
                     highlight=False,
+                    soft_wrap=True,
                 )
 
             def show(rec) -> None:
@@ -495,6 +516,7 @@ def run_cmd(
             f"{summary.elapsed_s:.1f} s (run {summary.run_id}); recorded in {summary.store}"
             + (f"; reports in {out / 'reports'}" if report != "none" else ""),
             highlight=False,
+            soft_wrap=True,
         )
         for err in summary.report_errors:
             err_console.print(f"[red]report not written[/] {err}", highlight=False)

@@ -334,6 +334,46 @@ class Flatness:
     n_pixels: int
 
 
+def _minimum_zone(x: np.ndarray, y: np.ndarray, r: np.ndarray) -> tuple[float, ...] | None:
+    """``(a, b, c, t)`` minimising t subject to 0 <= r_i − (a x_i + b y_i + c) <= t.
+
+    Solved on a working set of points (cutting planes): the most extreme points
+    first, then those the last solution violates, until it violates none, so the
+    optimum is that of the programme over every point without its 2n
+    constraints in the solver at once (1.3 MP took 3.8 GB). None if a programme
+    does not solve.
+    """
+    n = r.size
+    tol = 1e-12 + 1e-10 * float(np.ptp(r))
+    batch = 2000
+    order = np.argsort(r)
+    work = np.unique(np.concatenate([order[:batch], order[-batch:]]))
+    bounds = [(None, None), (None, None), (None, None), (0, None)]
+    for _ in range(100):
+        wx, wy, wr = x[work], y[work], r[work]
+        m = work.size
+        ones = np.ones(m)
+        A_ub = np.block(
+            [
+                [-wx[:, None], -wy[:, None], -ones[:, None], -ones[:, None]],
+                [wx[:, None], wy[:, None], ones[:, None], np.zeros((m, 1))],
+            ]
+        )
+        b_ub = np.concatenate([-wr, wr])
+        sol = optimize.linprog([0, 0, 0, 1], A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        if sol.status != 0:
+            return None
+        a, b, c, t = (float(v) for v in sol.x)
+        d = r - (a * x + b * y + c)
+        excess = np.maximum(-d, d - t)
+        bad = np.flatnonzero(excess > tol)
+        if bad.size == 0 or work.size >= n:
+            return a, b, c, t
+        worst = bad[np.argsort(excess[bad])[-batch:]]
+        work = np.union1d(work, worst)
+    return a, b, c, t
+
+
 def flatness(
     heightmap: HeightMap, /, *, region: Any = None, method: str = "least-squares"
 ) -> Flatness:
@@ -385,19 +425,10 @@ def flatness(
         return Flatness(float(np.ptp(residual)), method, ls, ls.rms_mm, int(use.sum()))
     # minimise t subject to 0 <= z_i − (a x_i + b y_i + c) <= t, in the LS plane's frame
     n = z.size
-    ones = np.ones(n)
-    A_ub = np.block(
-        [
-            [-xs[:, None], -ys[:, None], -ones[:, None], -ones[:, None]],
-            [xs[:, None], ys[:, None], ones[:, None], np.zeros((n, 1))],
-        ]
-    )
-    b_ub = np.concatenate([-residual, residual])
-    bounds = [(None, None), (None, None), (None, None), (0, None)]
-    sol = optimize.linprog([0, 0, 0, 1], A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
-    if sol.status != 0:
-        raise InputError(f"the minimum-zone flatness programme did not solve: {sol.message}")
-    a, b, c, t = (float(v) for v in sol.x)
+    found = _minimum_zone(xs, ys, residual)
+    if found is None:
+        raise InputError("the minimum-zone flatness programme did not solve.")
+    a, b, c, t = found
     lower = Plane(ls.slope_x + a, ls.slope_y + b, ls.offset_mm + c, 0.0, int(use.sum()))
     dist = z - lower.evaluate(xs, ys)
     rms = float(np.sqrt(np.mean(dist**2)))

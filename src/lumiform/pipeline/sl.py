@@ -195,7 +195,7 @@ def simulate_sl_scan(
     ps = structured.make_patterns(1024, 768)
     world = sls.make_scene(scene, distance_mm=distance_mm, radius_mm=radius_mm)
     progress(f"rendering the {ps.n_patterns} patterns on the {scene}")
-    cap = sls.render_structured(world, ps, rig, seed=seed)
+    frames = sls.render_structured(world, ps, rig, seed=seed).captures  # truth maps dropped
     progress("rendering the calibration screens at 0, 200, 300 and 400 mm")
     cc = sls.simulate_reference_calibration(rig, seed=seed + 1000)
     progress("calibrating L, t, d from the screens (seed §2.3)")
@@ -222,7 +222,7 @@ def simulate_sl_scan(
         "scene": {"name": scene, "distance_mm": distance_mm, "radius_mm": radius_mm},
         "truth": {"L_mm": rig.L_mm, "t_mm": rig.t_mm, "d_mm": rig.d_mm, "seed": seed},
     }
-    return Scan({"part": cap.captures}, meta)
+    return Scan({"part": frames}, meta)
 
 
 @dataclass(frozen=True)

@@ -683,11 +683,12 @@ def render_structured(
         for i, value in enumerate(lit):
             signals[i, r0:r1] = (value * weight + amb).mean(axis=-1)
     rng = np.random.default_rng(seed)
-    frames = []
-    for signal in signals:
+    frames = np.empty(signals.shape, cam.dtype)
+    for i, signal in enumerate(signals):
         if rig.blur_px > 0:
             signal = scipy.ndimage.gaussian_filter(signal, rig.blur_px, mode="nearest")
-        frames.append(cam.expose(signal, rng))
+        frames[i] = cam.expose(signal, rng)
+    del signals  # the float images: the truth below is computed without them
     # Truth at pixel centres, in bands of rows too (each step is per pixel)
     h0 = np.empty((height, width))
     pts0 = np.empty((height, width, 3))
@@ -711,7 +712,7 @@ def render_structured(
         truth = np.stack([u_t, v_t])
     model = rig.reference_model(patterns) if patterns.axis == "x" else None
     return SLCapture(
-        captures=np.stack(frames),
+        captures=frames,
         projector_px=truth,
         height_mm=h0,
         mask=np.asarray(obj0 & hit0, dtype=bool),
@@ -819,14 +820,13 @@ def simulate_reference_calibration(
     lines = make_line_patterns(pw, ph, cols, line_px=3)
     white = PatternSet(np.full((1, ph, pw), 255, np.uint8), "white", "x", ("white",))
     albedo = line_target_albedo(target_pitch_mm, offset_mm=0.37)
-    line_caps, target_caps = [], []
+    # filled in place: a list of captures and its np.stack would hold them twice
+    shape, dtype = rig.camera.shape, rig.camera.dtype
+    line_caps = np.empty((len(distances_mm), lines.n_patterns, *shape), dtype)
+    target_caps = np.empty((len(distances_mm), *shape), dtype)
     for i, z in enumerate(distances_mm):
-        line_caps.append(render_structured(PlaneScene(z), lines, rig, seed=seed + 2 * i).captures)
-        target_caps.append(
-            render_structured(
-                PlaneScene(z), white, rig, albedo=albedo, seed=seed + 2 * i + 1
-            ).captures[0]
-        )
-    return CalibrationCaptures(
-        np.stack(line_caps), np.stack(target_caps), tuple(distances_mm), lines, target_pitch_mm
-    )
+        line_caps[i] = render_structured(PlaneScene(z), lines, rig, seed=seed + 2 * i).captures
+        target_caps[i] = render_structured(
+            PlaneScene(z), white, rig, albedo=albedo, seed=seed + 2 * i + 1
+        ).captures[0]
+    return CalibrationCaptures(line_caps, target_caps, tuple(distances_mm), lines, target_pitch_mm)
