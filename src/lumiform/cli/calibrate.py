@@ -23,8 +23,8 @@ RigOption = Annotated[
     Path | None,
     typer.Option(
         "--rig",
-        help="Write the calibration into this rig file ([calibration.*], the old one kept in "
-        "[[history]]). Example: --rig rig.toml",
+        help="Write the calibration into this rig file (\\[calibration.*], the old one kept in "
+        "\\[\\[history]]). Example: --rig rig.toml",
     ),
 ]
 RigRequired = Annotated[
