@@ -144,6 +144,7 @@ def test_help_and_input_errors_import_no_heavy_library(tmp_path):
         ["results", "list", "--store", missing + ".db"],
         ["capture", "--rig", missing + ".toml", "--out", str(tmp_path / "c")],
         ["convert", missing + ".tiff", str(tmp_path / "x.stl")],
+        ["measure", missing + ".tiff"],
         ["sl", "patterns", "--scheme", "moire", "--out", str(tmp_path / "p")],
         ["demo", "inspektion"],
         ["rig", "show", missing + ".toml"],

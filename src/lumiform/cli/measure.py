@@ -131,9 +131,10 @@ def measure(
         band_width_mm, width_mm, default=0.0, now="--band-width-mm", name="--width-mm"
     )
     from lumiform import io
-    from lumiform import measure as lm
 
     hm = io.read_heightmap(heightmap, pixel_size_mm=_pixel_size(pixel_size_um))
+    from lumiform import measure as lm  # SciPy: once the map is read
+
     points = None
     if profile is not None:
         try:
