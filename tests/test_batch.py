@@ -322,7 +322,9 @@ def test_reports_written_by_the_workers(broken, parts, tmp_path, capsys):
         page = pages / f"{name}.html"
         assert items[name]["report_path"] == str(page)
         html = page.read_text(encoding="utf-8")
-        assert truth[name].verdict in html and name[:3] in html
+        # the page's own verdict (its title); the part's name is not on the page (a
+        # search for 'p02' in it only ever matched base64 image data)
+        assert f"<title>{truth[name].verdict} — " in html
         assert (pages / f"{name}_figures").is_dir()
     assert items["p04.tiff"]["report_path"] is None
     assert sorted(p.name for p in pages.glob("*.html")) == [f"{n}.html" for n in NAMES]

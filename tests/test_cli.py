@@ -34,7 +34,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 def scan_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("cli") / "scan"
     # the distant ring keeps these CLI tests fast; the demo test runs the near one
-    args = ["simulate", "ps", "--part", "pyramid-20", "--mode", "distant", "--out", str(out)]
+    args = ["simulate", "ps", "--part", "pyramid-20", "--distant-light", "--out", str(out)]
     assert main(args) == 0
     return out
 
@@ -51,7 +51,7 @@ def test_demo_writes_results(tmp_path):
     tests/test_pipeline.py through :func:`lumiform.pipeline.run_demo`.
     """
     out = tmp_path / "demo"
-    result = run_cli("demo", "--mode", "distant", "--out", str(out))
+    result = run_cli("demo", "--distant-light", "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "Width" in result.stdout and "Height" in result.stdout
     assert "lights calibrated from the chrome sphere" in result.stdout
@@ -156,10 +156,10 @@ def test_convert_tiff_to_x3p_and_back(tmp_path, capsys):
 def test_reconstruct_options_are_recorded(scan_dir, tmp_path):
     out = tmp_path / "rec-robust"
     args = ["reconstruct", "ps", str(scan_dir), "--out", str(out)]
-    assert main([*args, "--method", "robust", "--integrator", "poisson"]) == 0
+    assert main([*args, "--solver", "robust", "--integration", "poisson"]) == 0
     meta = json.loads((out / "results.json").read_text())["reconstruction"]
     assert meta["photometric_method"] == "robust" and meta["integration"] == "poisson"
-    assert main([*args, "--method", "magic"]) == 2
+    assert main([*args, "--solver", "magic"]) == 2
 
 
 def test_measure_json_and_profile_csv(tmp_path, capsys):

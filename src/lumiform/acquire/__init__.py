@@ -16,55 +16,106 @@ packages (pyserial, …) are optional extras, imported only inside their backend
 * :func:`list_devices` / :func:`format_devices`: what is connected.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.acquire.capture import (
-    calibration_meta,
-    capture,
-    capture_from_rig_file,
-    capture_scan,
-    with_rig_calibration,
-)
-from lumiform.acquire.devices import Device, Devices, format_devices, list_devices
-from lumiform.acquire.live import ExposureFeedback, exposure_feedback, run_live
-from lumiform.acquire.projector_window import WindowProjector
-from lumiform.acquire.protocols import (
-    TRIGGER_MODES,
-    Camera,
-    Frame,
-    LightController,
-    Projector,
-    StrobeTiming,
-    TargetStage,
-)
-from lumiform.acquire.replay import NullLightController, ReplayCamera
-from lumiform.acquire.rig import CaptureSettings, Rig, open_rig, simulated_rig
-from lumiform.acquire.rig_config import (
-    CAMERA_BACKENDS,
-    LIGHT_BACKENDS,
-    MODALITIES,
-    PROJECTOR_BACKENDS,
-    RigConfig,
-    load_rig,
-    parse_rig,
-)
-from lumiform.acquire.sequencer import CaptureResult, RoleRecord, capture_ps
-from lumiform.acquire.sequences import capture_ring, capture_sl, pattern_set_meta
-from lumiform.acquire.serial_light import SerialCommands, SerialLightController
-from lumiform.acquire.sim_modalities import (
-    SimulatedFrameCamera,
-    SimulatedRingScene,
-    SimulatedSLProjector,
-    SimulatedSLScene,
-)
-from lumiform.acquire.simulated import (
-    Fault,
-    SimulatedCamera,
-    SimulatedLightController,
-    SimulatedProjector,
-    SimulatedScene,
-    TriggerLine,
-)
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        devices,
+        emulator,
+        genicam_camera,
+        live,
+        opencv_camera,
+        projector_window,
+        protocols,
+        pylon_camera,
+        replay,
+        rig,
+        rig_config,
+        sequencer,
+        sequences,
+        serial_light,
+        sim_modalities,
+        simulated,
+    )
+    from .capture import (
+        calibration_meta,
+        capture,
+        capture_from_rig_file,
+        capture_scan,
+        with_rig_calibration,
+    )
+    from .devices import (
+        Device,
+        Devices,
+        format_devices,
+        list_devices,
+    )
+    from .live import (
+        ExposureFeedback,
+        exposure_feedback,
+        run_live,
+    )
+    from .projector_window import (
+        WindowProjector,
+    )
+    from .protocols import (
+        TRIGGER_MODES,
+        Camera,
+        Frame,
+        LightController,
+        Projector,
+        StrobeTiming,
+        TargetStage,
+    )
+    from .replay import (
+        NullLightController,
+        ReplayCamera,
+    )
+    from .rig import (
+        CaptureSettings,
+        Rig,
+        open_rig,
+        simulated_rig,
+    )
+    from .rig_config import (
+        CAMERA_BACKENDS,
+        LIGHT_BACKENDS,
+        MODALITIES,
+        PROJECTOR_BACKENDS,
+        RigConfig,
+        load_rig,
+        parse_rig,
+    )
+    from .sequencer import (
+        CaptureResult,
+        RoleRecord,
+        capture_ps,
+    )
+    from .sequences import (
+        capture_ring,
+        capture_sl,
+        pattern_set_meta,
+    )
+    from .serial_light import (
+        SerialCommands,
+        SerialLightController,
+    )
+    from .sim_modalities import (
+        SimulatedFrameCamera,
+        SimulatedRingScene,
+        SimulatedSLProjector,
+        SimulatedSLScene,
+    )
+    from .simulated import (
+        Fault,
+        SimulatedCamera,
+        SimulatedLightController,
+        SimulatedProjector,
+        SimulatedScene,
+        TriggerLine,
+    )
 
 __all__ = [
     "CAMERA_BACKENDS",
@@ -108,14 +159,32 @@ __all__ = [
     "capture_ring",
     "capture_scan",
     "capture_sl",
+    "devices",
+    "emulator",
     "exposure_feedback",
     "format_devices",
+    "genicam_camera",
     "list_devices",
+    "live",
     "load_rig",
     "open_rig",
+    "opencv_camera",
     "parse_rig",
     "pattern_set_meta",
+    "projector_window",
+    "protocols",
+    "pylon_camera",
+    "replay",
+    "rig",
+    "rig_config",
     "run_live",
+    "sequencer",
+    "sequences",
+    "serial_light",
+    "sim_modalities",
+    "simulated",
     "simulated_rig",
     "with_rig_calibration",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -10,7 +10,6 @@ writes the scan folder only when every frame passed, and
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Any
 
 from lumiform.acquire.rig import CaptureSettings, Rig, open_rig
@@ -19,6 +18,7 @@ from lumiform.acquire.rig_config import RigConfig, load_rig
 from lumiform.acquire.sequencer import CaptureResult, Present, Progress, _quiet, capture_ps
 from lumiform.acquire.sequences import capture_ring, capture_sl
 from lumiform.errors import InputError
+from lumiform.io._atomic import check_new_path
 from lumiform.io.scan import write_scan
 from lumiform.types import Scan
 
@@ -85,12 +85,7 @@ def capture_scan(
     InputError
         `out` exists and `overwrite` is False, or it cannot be written.
     """
-    target = Path(out)
-    if target.exists() and not overwrite:
-        raise InputError(
-            f"{target} already exists. Pass overwrite=True (on the command line: --overwrite) "
-            "to replace it, or choose another path."
-        )
+    target = check_new_path(out, overwrite=overwrite)
     result = capture(rig, settings=settings, present_target=present_target, progress=progress)
     scan = result.scan if config is None else with_rig_calibration(result.scan, config)
     progress(f"writing {target}")

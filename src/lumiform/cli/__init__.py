@@ -34,7 +34,8 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     sl,
     station,
 )
-from lumiform.cli._app import app, err_console
+from lumiform.cli._app import PANEL_OF, app, err_console
+from lumiform.cli._examples import add_missing_examples
 from lumiform.errors import LumiformError
 
 app.add_typer(simulate.simulate_app, name="simulate")
@@ -44,6 +45,18 @@ app.add_typer(calibrate.calibrate_app, name="calibrate")
 app.add_typer(reconstruct.reconstruct_app, name="reconstruct")
 app.add_typer(station.rig_app, name="rig")
 app.add_typer(station.recipe_app, name="recipe")
+
+# the help's panels (set up / measure / inspect / station / files): one table for
+# every command, whichever module registers it (lumiform.cli._app.PANELS)
+_infos: list[typer.models.CommandInfo | typer.models.TyperInfo] = [
+    *app.registered_commands,
+    *app.registered_groups,
+]
+for _info in _infos:
+    _callback = _info.callback
+    _name = _info.name or typer.main.get_command_name(getattr(_callback, "__name__", ""))
+    _info.rich_help_panel = PANEL_OF.get(_name, _info.rich_help_panel)
+add_missing_examples(app)
 
 __all__ = ["app", "main", "run"]
 

@@ -13,11 +13,8 @@ from typing import Annotated
 
 import typer
 
-from lumiform.cli._app import (
-    _progress,
-    err_console,
-    out_console,
-)
+from lumiform.cli._app import check_file, err_console, note, out_console, progress
+from lumiform.cli._vocabulary import example
 from lumiform.errors import InputError
 
 calibrate_app = typer.Typer(help="Calibrate the rig.", no_args_is_help=True)
@@ -49,14 +46,15 @@ SquareOption = Annotated[
 
 def _report(outcome) -> None:
     verb = "replaced" if outcome.replaced else "wrote"
-    out_console.print(
-        f"{verb} [calibration.{outcome.kind}] ({outcome.sha256[:19]}…): {outcome.method}",
-        highlight=False,
-        markup=False,
-    )
+    note(f"{verb} \\[calibration.{outcome.kind}] ({outcome.sha256[:19]}…): {outcome.method}")
 
 
-@calibrate_app.command("camera")
+@calibrate_app.command(
+    "camera",
+    epilog=example(
+        "lumiform calibrate camera photos/*.jpg --board 9x6 --square-mm 25 --rig rig.toml",
+    ),
+)
 def calibrate_camera(
     images: Annotated[list[Path], typer.Argument(help="Chessboard photos (PNG, TIFF, JPEG, …).")],
     square_mm: SquareOption,
@@ -72,14 +70,13 @@ def calibrate_camera(
         Path | None, typer.Option("--plot", help="Write the per-view residual plot (PNG).")
     ] = None,
 ) -> None:
-    """Calibrate the camera from chessboard photos and print the per-view report.
-
-    Example: lumiform calibrate camera photos/*.jpg --board 9x6 --square-mm 25 --rig rig.toml
-    """
+    """Calibrate the camera from chessboard photos and print the per-view report."""
+    if rig is not None:
+        check_file(rig, "rig file")
     from lumiform import calibrate, io
 
     frames = [io.read_image(path) for path in images]
-    with err_console.status("detecting the board and calibrating…"):
+    with progress("detecting the board and calibrating"):
         cal = calibrate.calibrate_camera_from_images(
             frames,
             board=calibrate.Chessboard.parse(board, square_mm=square_mm),
@@ -89,7 +86,7 @@ def calibrate_camera(
     out_console.print(calibrate.calibration_report(cal), highlight=False)
     if out is not None:
         io.write_camera_calibration(out, cal)
-        out_console.print(f"wrote {out}")
+        note(f"wrote {out}")
     if rig is not None:
         from lumiform.station.calibrations import calibrate_camera_into_rig
 
@@ -99,10 +96,15 @@ def calibrate_camera(
         err_console.print("[yellow]nothing saved: give --rig rig.toml or --out camera.toml[/]")
     if plot is not None:
         io.write_calibration_residual_plot(plot, cal)
-        out_console.print(f"wrote {plot}")
+        note(f"wrote {plot}")
 
 
-@calibrate_app.command("lights")
+@calibrate_app.command(
+    "lights",
+    epilog=example(
+        "lumiform calibrate lights --rig rig.toml",
+    ),
+)
 def calibrate_lights(
     rig: RigRequired,
     images: Annotated[
@@ -113,20 +115,24 @@ def calibrate_lights(
         ),
     ] = None,
 ) -> None:
-    """Light directions from a chrome sphere (seed §5.3) into the rig file.
-
-    Example: lumiform calibrate lights --rig rig.toml
-    """
+    """Light directions from a chrome sphere (seed §5.3) into the rig file."""
+    check_file(rig, "rig file")
     from lumiform.station.calibrations import calibrate_lights as run
 
-    with err_console.status("calibrating the lights…") as status:
-        outcome = run(rig, images or (), progress=_progress(status))
+    with progress("calibrating the lights") as step:
+        outcome = run(rig, images or (), progress=step)
     _report(outcome)
     for k, d in enumerate(outcome.values["directions"]):
         out_console.print(f"  light {k}: ({d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f})", highlight=False)
 
 
-@calibrate_app.command("reference-plane")
+@calibrate_app.command(
+    "reference-plane",
+    epilog=example(
+        "lumiform calibrate reference-plane --rig rig.toml --board 9x6 --square-mm 5 "
+        "--known-height-mm 25",
+    ),
+)
 def calibrate_reference_plane(
     rig: RigRequired,
     square_mm: SquareOption,
@@ -155,16 +161,13 @@ def calibrate_reference_plane(
         ),
     ] = None,
 ) -> None:
-    """Pixel size on the base plane (seed §5.4.1) and Z scale into the rig file.
-
-    Example: lumiform calibrate reference-plane --rig rig.toml --board 9x6 --square-mm 5
-    --known-height-mm 25
-    """
+    """Pixel size on the base plane (seed §5.4.1) and Z scale into the rig file."""
+    check_file(rig, "rig file")
     from lumiform.station.calibrations import calibrate_reference_plane as run
 
     if scan is not None and known_height_mm is None:
         raise InputError("--scan is the reference part for the Z scale: give --known-height-mm.")
-    with err_console.status("calibrating the reference plane…") as status:
+    with progress("calibrating the reference plane") as step:
         outcome = run(
             rig,
             images or (),
@@ -172,7 +175,7 @@ def calibrate_reference_plane(
             square_mm=square_mm,
             known_height_mm=known_height_mm,
             scan=scan,
-            progress=_progress(status),
+            progress=step,
         )
     _report(outcome)
     if outcome.kind == "sl_reference":
@@ -191,21 +194,24 @@ def calibrate_reference_plane(
     )
 
 
-@calibrate_app.command("ring")
+@calibrate_app.command(
+    "ring",
+    epilog=example(
+        "lumiform calibrate ring ring-scan/ --rig ring-rig.toml",
+    ),
+)
 def calibrate_ring(
     scan: Annotated[
         Path, typer.Argument(help="A colour-ring scan with flat_target and sphere images.")
     ],
     rig: RigRequired,
 ) -> None:
-    """Colour-ring geometry, gains and crosstalk (seed 000) into the rig file.
-
-    Example: lumiform calibrate ring ring-scan/ --rig ring-rig.toml
-    """
+    """Colour-ring geometry, gains and crosstalk (seed 000) into the rig file."""
+    check_file(rig, "rig file")
     from lumiform.station.calibrations import calibrate_ring_into_rig
 
-    with err_console.status("calibrating the ring…") as status:
-        outcome = calibrate_ring_into_rig(rig, scan, progress=_progress(status))
+    with progress("calibrating the ring") as step:
+        outcome = calibrate_ring_into_rig(rig, scan, progress=step)
     _report(outcome)
     gains = ", ".join(f"{g:.4f}" for g in outcome.values["gains"])
     out_console.print(
@@ -213,7 +219,13 @@ def calibrate_ring(
     )
 
 
-@calibrate_app.command("procam")
+@calibrate_app.command(
+    "procam",
+    epilog=example(
+        "lumiform calibrate procam captures/ --projector 1024x768 --board 9x7 --square-mm 75 "
+        "--out procam.toml",
+    ),
+)
 def calibrate_procam(
     folder: Annotated[
         Path, typer.Argument(help="Folder of poses: capture_*/graycode_00.png … (Gray code).")
@@ -234,11 +246,9 @@ def calibrate_procam(
     ] = None,
     rig: RigOption = None,
 ) -> None:
-    """Calibrate a camera–projector pair from chessboard poses under Gray code.
-
-    Example: lumiform calibrate procam captures/ --projector 1024x768 --board 9x7
-    --square-mm 75 --out procam.toml
-    """
+    """Calibrate a camera–projector pair from chessboard poses under Gray code."""
+    if rig is not None:
+        check_file(rig, "rig file")
     from lumiform.calibrate import Chessboard, procam
     from lumiform.io import procam as procam_io
     from lumiform.structured import make_patterns
@@ -246,7 +256,7 @@ def calibrate_procam(
     width, height = procam.parse_size(projector)
     patterns = make_patterns(width, height, scheme="gray", axis="xy", white_black=True)
     names, stacks = procam_io.read_procam_captures(folder, frames=patterns.n_patterns)
-    with err_console.status("decoding the Gray code and calibrating…"):
+    with progress("decoding the Gray code and calibrating"):
         cal = procam.calibrate_procam(
             stacks,
             patterns,
@@ -258,7 +268,7 @@ def calibrate_procam(
     out_console.print(procam.procam_report(cal), highlight=False)
     if out is not None:
         procam_io.write_procam_calibration(out, cal)
-        out_console.print(f"wrote {out}")
+        note(f"wrote {out}")
     if rig is not None:
         from lumiform.station.calibrations import calibrate_procam_into_rig
 

@@ -14,6 +14,7 @@ from lumiform.cli._app import (
     app,
     out_console,
 )
+from lumiform.cli._vocabulary import former, renamed
 from lumiform.errors import InputError
 
 
@@ -76,7 +77,10 @@ def measure(
             "ISO 21920-2 parameters."
         ),
     ] = None,
-    width_mm: Annotated[float, typer.Option(help="Band width of the profile, mm.")] = 0.0,
+    band_width_mm: Annotated[
+        float,
+        typer.Option(help="Width of the band averaged across the profile, mm (0: one line)."),
+    ] = 0.0,
     params: Annotated[
         str,
         typer.Option(
@@ -116,18 +120,23 @@ def measure(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the whole report as JSON.")
     ] = False,
+    width_mm: Annotated[float | None, former("--width-mm", "--band-width-mm")] = None,
 ) -> None:
     """Measure a height map: ISO 25178-2 areal and ISO 21920-2 profile parameters.
 
     The operators run in ISO order — F (form removal over the whole area), S, L, edge
     zone — and the table states them with the pixel size and evaluation area.
     """
+    band_width_mm = renamed(
+        band_width_mm, width_mm, default=0.0, now="--band-width-mm", name="--width-mm"
+    )
     from lumiform import io
-    from lumiform import measure as lm
 
     if profile_csv is not None:
         io.check_output_file(profile_csv, option="--profile-csv")
     hm = io.read_heightmap(heightmap, pixel_size_mm=_pixel_size(pixel_size_um))
+    from lumiform import measure as lm  # SciPy: once the map is read
+
     points = None
     if profile is not None:
         try:
@@ -142,7 +151,7 @@ def measure(
     report = lm.measure_report(
         hm,
         profile=points,
-        band_width_mm=width_mm,
+        band_width_mm=band_width_mm,
         params=tuple(groups),
         level=level,
         form=form,
@@ -157,7 +166,7 @@ def measure(
             raise InputError("`--profile-csv` needs `--profile x0,y0,x1,y1`.")
         source = lm.remove_form(hm, form if level else "none").heightmap
         start, end = points[:2], points[2:]
-        samples = lm.band_profile(source, start, end, width_mm=width_mm)
+        samples = lm.band_profile(source, start, end, width_mm=band_width_mm)
         io.write_profile_csv(profile_csv, samples)
     if as_json:
         out_console.print_json(json.dumps(report, allow_nan=False))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import signal
 import threading
 from pathlib import Path
@@ -11,11 +10,42 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from lumiform.cli._app import _progress, app, err_console, out_console
+from lumiform.cli._app import (
+    Overwrite,
+    app,
+    check_file,
+    err_console,
+    note,
+    out_console,
+    print_json,
+    progress,
+)
+from lumiform.cli._vocabulary import (
+    PartIdFrom,
+    ReportFor,
+    check_choice,
+    example,
+    former,
+    renamed,
+)
 from lumiform.errors import InputError
 
-rig_app = typer.Typer(help="The rig file: its devices and calibrations.", no_args_is_help=True)
-recipe_app = typer.Typer(help="Recipes: check, draw, list versions.", no_args_is_help=True)
+rig_app = typer.Typer(
+    help="The rig file: its devices and calibrations.",
+    epilog=example(
+        "lumiform rig init rig.toml   # a starter rig file (the simulated station)",
+        "lumiform rig show rig.toml   # its calibrations: age, hash, missing or stale",
+    ),
+    no_args_is_help=True,
+)
+recipe_app = typer.Typer(
+    help="Recipes: check, draw, list versions.",
+    epilog=example(
+        "lumiform recipe check part.toml --rig rig.toml",
+        "lumiform recipe show part.toml --out regions.png",
+    ),
+    no_args_is_help=True,
+)
 
 RigArg = Annotated[Path, typer.Argument(help="The rig file. Example: rig.toml")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
@@ -29,31 +59,36 @@ StoreOpt = Annotated[
 ]
 
 
-def _dump(payload: object) -> None:
-    out_console.print(json.dumps(payload, indent=2, ensure_ascii=False), highlight=False)
-
-
 # ---------------------------------------------------------------------- rig
 
 
-@rig_app.command("init")
+@rig_app.command(
+    "init",
+    epilog=example(
+        "lumiform rig init rig.toml   # then: lumiform calibrate lights --rig rig.toml",
+    ),
+)
 def rig_init(
     rig: RigArg,
     name: Annotated[
         str, typer.Option("--name", help="The rig's name (\\[rig] name). Example: --name 'line 3'")
     ] = "simulated station",
+    overwrite: Overwrite = False,
 ) -> None:
-    """Write a starter rig file: the simulated photometric-stereo station.
-
-    Example: lumiform rig init rig.toml
-    """
+    """Write a starter rig file: the simulated photometric-stereo station."""
     from lumiform.station import write_rig_template
 
-    write_rig_template(rig, rig_name=name)
-    out_console.print(f"wrote {rig}; next: lumiform calibrate lights --rig {rig}")
+    write_rig_template(rig, rig_name=name, overwrite=overwrite)
+    note(f"wrote {rig}; next: lumiform calibrate lights --rig {rig}")
 
 
-@rig_app.command("show")
+@rig_app.command(
+    "show",
+    epilog=example(
+        "lumiform rig show rig.toml",
+        "lumiform rig show rig.toml --strict --json   # exit 2: a calibration missing or stale",
+    ),
+)
 def rig_show(
     rig: RigArg,
     strict: Annotated[
@@ -61,15 +96,12 @@ def rig_show(
     ] = False,
     as_json: JsonOption = False,
 ) -> None:
-    """Print the rig's calibrations; flag missing (exit 2) and stale ones.
-
-    Example: lumiform rig show rig.toml
-    """
+    """Print the rig's calibrations; flag missing (exit 2) and stale ones."""
     from lumiform.station import rig_status
 
     status = rig_status(rig)
     if as_json:
-        _dump(status.to_dict())
+        print_json(status.to_dict())
     else:
         age = status.max_calibration_age_days
         out_console.print(
@@ -77,6 +109,7 @@ def rig_show(
             f"(camera {status.devices.get('camera')}, light {status.devices.get('light')}; "
             f"stale after {'—' if age is None else f'{age:g} days'})",
             highlight=False,
+            soft_wrap=True,
         )
         view = Table()
         for col in (
@@ -138,7 +171,13 @@ def _proposal_table(result) -> Table:
     return view
 
 
-@app.command("teach")
+@app.command(
+    "teach",
+    epilog=example(
+        "lumiform teach --rig rig.toml --count 5 --out part.toml",
+        "lumiform teach good-1/ good-2/ good-3/ --out part.toml   # scans or height maps",
+    ),
+)
 def teach_cmd(
     sources: Annotated[
         list[Path] | None,
@@ -166,13 +205,16 @@ def teach_cmd(
     """Teach a part from good parts: golden model + starter recipe, and what it proposes.
 
     Tolerances are floored by the repeatability of the latest `run --repeat`
-    study in --store (when given). Example: lumiform teach --rig rig.toml --count 5
-    --out part.toml
+    study in --store (when given).
     """
+    if bool(sources) == (rig is not None):
+        raise InputError(
+            "give the good parts (scan folders or height maps) or --rig rig.toml, one of them."
+        )
+    if rig is not None:
+        check_file(rig, "rig file")
     from lumiform.station.teach import teach, teach_from_rig
 
-    if bool(sources) == (rig is not None):
-        raise InputError("give good parts (scan folders or height maps) or --rig, not both.")
     rep = None
     if store is not None:
         from lumiform.station.repeat import repeatability_sigmas
@@ -180,7 +222,7 @@ def teach_cmd(
 
         with open_store(store, readonly=True) as db:
             rep = repeatability_sigmas(db)
-    with err_console.status("teaching…") as status:
+    with progress("teaching") as step:
         if rig is not None:
 
             def present(k: int) -> None:
@@ -194,7 +236,7 @@ def teach_cmd(
                 sigma=sigma,
                 repeatability=rep,
                 present=present,
-                progress=_progress(status),
+                progress=step,
             )
         else:
             result = teach(
@@ -203,10 +245,10 @@ def teach_cmd(
                 name=name,
                 sigma=sigma,
                 repeatability=rep,
-                progress=_progress(status),
+                progress=step,
             )
     if as_json:
-        _dump(result.to_dict())
+        print_json(result.to_dict())
         return
     out_console.print(_proposal_table(result))
     rule = result.rule
@@ -216,13 +258,18 @@ def teach_cmd(
         f"region part {[round(v, 2) for v in rule['region_mm']]} mm",
         highlight=False,
     )
-    out_console.print(f"wrote {result.recipe_path} and {result.model_path.name}")
+    note(f"wrote {result.recipe_path} and {result.model_path.name}")
 
 
 # ---------------------------------------------------------------------- recipe
 
 
-@recipe_app.command("check")
+@recipe_app.command(
+    "check",
+    epilog=example(
+        "lumiform recipe check part.toml --rig rig.toml",
+    ),
+)
 def recipe_check(
     recipe: Annotated[Path, typer.Argument(help="The recipe. Example: part.toml")],
     rig: Annotated[
@@ -233,15 +280,13 @@ def recipe_check(
     ] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Validate a recipe against its model and rig: exit 0 when fine, 2 with errors.
-
-    Example: lumiform recipe check part.toml --rig rig.toml
-    """
+    """Validate a recipe against its model and rig: exit 0 when fine, 2 with errors."""
+    check_file(recipe, "recipe file")
     from lumiform.station.recipes import check_recipe
 
     result = check_recipe(recipe, rig=rig, scan=scan)
     if as_json:
-        _dump(result.to_dict())
+        print_json(result.to_dict())
     else:
         out_console.print(f"{recipe} ({result.recipe_hash[:19]})", highlight=False)
         for item in result.checked:
@@ -254,37 +299,47 @@ def recipe_check(
         raise typer.Exit(2)
 
 
-@recipe_app.command("show")
+@recipe_app.command(
+    "show",
+    epilog=example(
+        "lumiform recipe show part.toml --out regions.png",
+    ),
+)
 def recipe_show(
     recipe: Annotated[Path, typer.Argument(help="The recipe. Example: part.toml")],
     out: Annotated[
         Path, typer.Option("--out", help="The PNG to write. Example: --out regions.png")
     ],
+    overwrite: Overwrite = False,
 ) -> None:
-    """Draw the measurement and defect regions on the reference height map (mm axes).
-
-    Example: lumiform recipe show part.toml --out regions.png
-    """
+    """Draw the measurement and defect regions on the reference height map (mm axes)."""
+    check_file(recipe, "recipe file")
+    from lumiform.io import check_new_path
     from lumiform.station.recipes import draw_recipe
 
+    check_new_path(out, overwrite=overwrite)
+
     draw_recipe(recipe, out)
-    out_console.print(f"wrote {out}")
+    note(f"wrote {out}")
 
 
-@recipe_app.command("versions")
+@recipe_app.command(
+    "versions",
+    epilog=example(
+        "lumiform recipe versions part.toml",
+    ),
+)
 def recipe_versions_cmd(
     recipe: Annotated[Path, typer.Argument(help="The recipe. Example: part.toml")],
     as_json: JsonOption = False,
 ) -> None:
-    """List the archived versions of a recipe (records refer to them by hash).
-
-    Example: lumiform recipe versions part.toml
-    """
+    """List the archived versions of a recipe (records refer to them by hash)."""
+    check_file(recipe, "recipe file")
     from lumiform.station.recipes import recipe_versions
 
     versions = recipe_versions(recipe)
     if as_json:
-        _dump([v.to_dict() for v in versions])
+        print_json([v.to_dict() for v in versions])
         return
     view = Table(title=f"Versions of {recipe}")
     for col in ("Hash", "Archived (UTC)", "Current", "File"):
@@ -318,7 +373,14 @@ def _repeat_table(study) -> Table:
     return view
 
 
-@app.command("run")
+@app.command(
+    "run",
+    epilog=example(
+        "lumiform run --count 6   # the built-in simulated station",
+        "lumiform run --rig rig.toml --recipe part.toml --count 20",
+        "lumiform run --rig rig.toml --recipe part.toml --repeat 10 --part-id P1  # repeatability",
+    ),
+)
 def run_cmd(
     rig: Annotated[
         Path | None,
@@ -330,7 +392,11 @@ def run_cmd(
     ] = None,
     count: Annotated[int, typer.Option("--count", min=1, help="Parts to run.")] = 10,
     part_id_from: Annotated[
-        str, typer.Option("--part-id-from", help="serial, counter or prompt.")
+        PartIdFrom,
+        typer.Option(
+            "--part-id-from",
+            help="Each part's id: serial (from the rig), counter or prompt (asked for).",
+        ),
     ] = "serial",
     repeat: Annotated[
         int | None,
@@ -343,8 +409,9 @@ def run_cmd(
     out: Annotated[Path, typer.Option("--out", help="Folder for reports and kept scans.")] = Path(
         "lumiform-run"
     ),
-    report: Annotated[
-        str, typer.Option("--report", help="Reports for: fail (default), all or none parts.")
+    reports: Annotated[
+        ReportFor,
+        typer.Option("--reports", help="Write a report for the failed parts, all or none."),
     ] = "fail",
     operator: Annotated[
         str | None, typer.Option("--operator", help="Recorded with every part.")
@@ -357,27 +424,35 @@ def run_cmd(
     ] = False,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulated line.")] = 0,
     as_json: JsonOption = False,
+    report: Annotated[str | None, former("--report", "--reports")] = None,
 ) -> None:
     """The production loop: capture, reconstruct, inspect, store and report part after part.
 
     One line per part: id, verdict, cycle time and the reason of a FAIL. Ctrl-C
     finishes the current part and stops (exit 2: the run is incomplete).
-    Exit 0 when every part passed, 1 when any failed. Example: lumiform run
-    --rig rig.toml --recipe part.toml --count 20
+    Exit 0 when every part passed, 1 when any failed.
     """
-    from lumiform.station.run import Station
-
+    report = check_choice(
+        renamed(reports, report, default="fail", now="--reports", name="--report"),
+        ReportFor,
+        "--reports",
+    )
     if (rig is None) != (recipe is None):
         raise InputError("give both --rig and --recipe, or neither (the built-in station).")
     if part_id is not None and repeat is None:
         raise InputError("--part-id names the part of a repeatability study: give --repeat N.")
     if repeat is not None and part_id is None:
         raise InputError("--repeat measures one part: give its --part-id (e.g. --part-id P1).")
+    if rig is not None and recipe is not None:
+        check_file(rig, "rig file")
+        check_file(recipe, "recipe file")
+    from lumiform.station.run import Station
+
     if rig is None or recipe is None:
         from lumiform.station.builtin import builtin_station
 
-        with err_console.status("setting up the built-in simulated station…") as status:
-            rig, recipe = builtin_station(progress=_progress(status))
+        with progress("setting up the built-in simulated station") as step:
+            rig, recipe = builtin_station(progress=step)
 
     stop = threading.Event()
 
@@ -409,6 +484,7 @@ def run_cmd(
                     f"{station.recipe.name!r} ({station.recipe.content_hash[:19]}), store "
                     f"{station.store_location}",
                     highlight=False,
+                    soft_wrap=True,
                 )
 
             def show(rec) -> None:
@@ -421,7 +497,7 @@ def run_cmd(
                 assert part_id is not None
                 study = station.repeat(repeat, part_id=part_id, on_part=show, stop=stop)
                 if as_json:
-                    _dump(study.to_dict())
+                    print_json(study.to_dict())
                 else:
                     out_console.print(_repeat_table(study))
                 if study.interrupted:
@@ -435,13 +511,14 @@ def run_cmd(
     finally:
         signal.signal(signal.SIGINT, previous)
     if as_json:
-        _dump(summary.to_dict())
+        print_json(summary.to_dict())
     else:
         out_console.print(
             f"{summary.count('PASS')} PASS, {summary.count('FAIL')} FAIL in "
             f"{summary.elapsed_s:.1f} s (run {summary.run_id}); recorded in {summary.store}"
             + (f"; reports in {out / 'reports'}" if report != "none" else ""),
             highlight=False,
+            soft_wrap=True,
         )
         for err in summary.report_errors:
             err_console.print(f"[red]report not written[/] {err}", highlight=False)

@@ -10,7 +10,6 @@ rings; each channel's gray value depends on the local tilt and height.
   least squares with direction iterations);
 * :mod:`~lumiform.colorring.table` — the calibrated lookup table and its inversion;
 * :mod:`~lumiform.colorring.reconstruct` — the fast reconstruction of a part;
-* :mod:`~lumiform.colorring.outline` — the part's outline and the base plane's gains;
 * :mod:`~lumiform.colorring.calibration` — the calibrated ring (a record);
 * :mod:`~lumiform.colorring.sectors` — full normals from three coloured lights;
 * :mod:`~lumiform.colorring.thinlens` — the seed's thin-lens relations.
@@ -18,43 +17,72 @@ rings; each channel's gray value depends on the local tilt and height.
 Calibrating the ring from captures is :mod:`lumiform.calibrate.colorring`.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.colorring.calibration import RingCalibration
-from lumiform.colorring.height import height_from_tilt, refine_directions
-from lumiform.colorring.model import (
-    MODELS,
-    RING_NODES,
-    ColorRingRig,
-    Conditioning,
-    conditioning,
-    forward_model,
-    forward_model_3d,
-    model_jacobian,
-)
-from lumiform.colorring.outline import PartOutline, part_footprint, part_outline
-from lumiform.colorring.reconstruct import (
-    INTEGRATIONS,
-    SOLVERS,
-    RingReconstruction,
-    reconstruct_ring,
-)
-from lumiform.colorring.sectors import (
-    SectorCalibration,
-    SectorResult,
-    reconstruct_sectors,
-    solve_sectors,
-)
-from lumiform.colorring.solvers import ColorRingResult, segment_regions, solve_fast, solve_pixel
-from lumiform.colorring.table import (
-    AzimuthTable,
-    RingTable,
-    build_azimuth_table,
-    build_ring_table,
-    invert_table,
-    invert_table_azimuth,
-)
-from lumiform.colorring.thinlens import focal_length_mm, focus_height_mm, magnification
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        calibration,
+        height,
+        model,
+        reconstruct,
+        sectors,
+        solvers,
+        table,
+        thinlens,
+    )
+    from .calibration import (
+        RingCalibration,
+    )
+    from .height import (
+        height_from_tilt,
+        refine_directions,
+    )
+    from .model import (
+        MODELS,
+        RING_NODES,
+        ColorRingRig,
+        Conditioning,
+        conditioning,
+        forward_model,
+        forward_model_3d,
+        model_jacobian,
+    )
+    from .reconstruct import (
+        INTEGRATIONS,
+        SOLVERS,
+        PartOutline,
+        RingReconstruction,
+        part_footprint,
+        part_outline,
+        reconstruct_ring,
+    )
+    from .sectors import (
+        SectorCalibration,
+        SectorResult,
+        reconstruct_sectors,
+        solve_sectors,
+    )
+    from .solvers import (
+        ColorRingResult,
+        segment_regions,
+        solve_fast,
+        solve_pixel,
+    )
+    from .table import (
+        AzimuthTable,
+        RingTable,
+        build_azimuth_table,
+        build_ring_table,
+        invert_table,
+        invert_table_azimuth,
+    )
+    from .thinlens import (
+        focal_length_mm,
+        focus_height_mm,
+        magnification,
+    )
 
 __all__ = [
     "INTEGRATIONS",
@@ -73,23 +101,33 @@ __all__ = [
     "SectorResult",
     "build_azimuth_table",
     "build_ring_table",
+    "calibration",
     "conditioning",
     "focal_length_mm",
     "focus_height_mm",
     "forward_model",
     "forward_model_3d",
+    "height",
     "height_from_tilt",
     "invert_table",
     "invert_table_azimuth",
     "magnification",
+    "model",
     "model_jacobian",
     "part_footprint",
     "part_outline",
+    "reconstruct",
     "reconstruct_ring",
     "reconstruct_sectors",
     "refine_directions",
+    "sectors",
     "segment_regions",
     "solve_fast",
     "solve_pixel",
     "solve_sectors",
+    "solvers",
+    "table",
+    "thinlens",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -66,7 +66,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 
 from lumiform._checks import check_positive, shape_str
@@ -83,8 +82,8 @@ LOCAL_GUARD_PX = 2
 #: Width in pixels of the ring around the guard band that the local plane is fitted to.
 LOCAL_RING_PX = 4
 
-_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-_SQUARE = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)  # cv2.MORPH_CROSS, 3 x 3
+_SQUARE = np.ones((3, 3), np.uint8)  # cv2.MORPH_RECT, 3 x 3
 #: Ring pixels from which the local fit is a quadratic, not a plane.
 _MIN_RING_QUADRATIC = 24
 
@@ -203,6 +202,8 @@ def find_defects(
     >>> d.kind, round(d.area_mm2, 3), round(d.volume_mm3, 4)
     ('dent', 1.0, 0.2)
     """
+    import cv2  # on first use: OpenCV costs a quarter of a second to import
+
     if threshold_mm is None and threshold_sigma is None:
         raise InputError("pass `threshold_mm`, `threshold_sigma` (with `score`) or both.")
     z = np.asarray(deviation.z_mm, dtype=np.float64)
@@ -346,6 +347,8 @@ class _Local:
     def measure(
         self, inside: np.ndarray, top: int, left: int, sign: float, pixel_area: float
     ) -> _Size:
+        import cv2  # on first use (see find_defects)
+
         H, W = self.z.shape
         h, w = inside.shape
         m = self.reach

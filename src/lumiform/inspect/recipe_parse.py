@@ -41,7 +41,6 @@ from lumiform.inspect.recipe import (
     Region,
     RigSpec,
 )
-from lumiform.measure.form import parse_form
 
 __all__ = ["parse_recipe"]
 
@@ -231,6 +230,8 @@ def _operators(ctx: _Context, m: dict[str, Any], path: tuple, tool: str) -> dict
         )
     form = ctx.string(m, "form", path)
     if form is not None:
+        from lumiform.measure.form import parse_form  # SciPy: loaded with the first form
+
         try:
             parse_form(form)
         except InputError as err:

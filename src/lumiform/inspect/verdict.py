@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, Strict, model_validator
@@ -30,19 +30,12 @@ from lumiform._schema import (
     validate_file,
 )
 from lumiform.errors import InputError
-from lumiform.inspect.compare import Comparison
 from lumiform.inspect.defects import DEFECT_KINDS, Defect
 from lumiform.inspect.recipe import AREAL_TOOLS, TOOLS, DefectRule, MeasurementSpec, Recipe
-from lumiform.measure import (
-    areal_parameters,
-    areal_step_height,
-    crop,
-    flatness,
-    part_dimensions,
-    scale_limited,
-    volume,
-)
 from lumiform.types import HeightMap
+
+if TYPE_CHECKING:  # the comparison and the measurement tools load with their first use
+    from lumiform.inspect.compare import Comparison
 
 __all__ = [
     "RESULT_FORMAT",
@@ -284,6 +277,16 @@ def _measure_one(
     comparison: Comparison | None,
     cache: dict[str, Any] | None = None,
 ) -> float:
+    from lumiform.measure import (
+        areal_parameters,
+        areal_step_height,
+        crop,
+        flatness,
+        part_dimensions,
+        scale_limited,
+        volume,
+    )
+
     tool = spec.tool
     if tool in ("width", "length", "height"):
         # one part_dimensions per map for all three tools (it costs about 1.5 s at 1296 × 966)

@@ -15,45 +15,85 @@ rename), so a crash never leaves a half-written file that looks complete.
 Temporary names start with ``.`` and contain ``.tmp``.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.io._atomic import (
-    atomic_file,
-    atomic_folder,
-    atomic_write_bytes,
-    check_output_file,
-    check_output_folder,
-)
-from lumiform.io.calibration import read_camera_calibration, write_camera_calibration
-from lumiform.io.diligent import DiligentObject, read_diligent
-from lumiform.io.formats import (
-    PLY_KINDS,
-    convert,
-    read_heightmap,
-    read_heightmap_csv,
-    read_heightmap_gwy,
-    read_heightmap_sdf,
-    read_heightmap_x3p,
-    read_heightmap_xyz,
-    write_heightmap,
-    write_heightmap_csv,
-    write_heightmap_gwy,
-    write_heightmap_sdf,
-    write_heightmap_x3p,
-    write_heightmap_xyz,
-    write_ply,
-    write_stl,
-)
-from lumiform.io.heightmap import read_heightmap_tiff, write_heightmap_tiff
-from lumiform.io.images import read_image, read_images, write_image
-from lumiform.io.previews import (
-    write_calibration_residual_plot,
-    write_gray_preview,
-    write_height_preview,
-    write_normals_preview,
-)
-from lumiform.io.profiles import read_profile_csv, write_profile_csv
-from lumiform.io.scan import read_scan, source_digest, write_scan
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        cad,
+        calibration,
+        diligent,
+        formats,
+        gwyddion,
+        heightmap,
+        images,
+        iso_formats,
+        meshes,
+        previews,
+        procam,
+        profiles,
+        scan,
+        text_formats,
+    )
+    from ._atomic import (
+        atomic_file,
+        atomic_folder,
+        atomic_write_bytes,
+        check_new_path,
+        check_output_file,
+        check_output_folder,
+    )
+    from .calibration import (
+        read_camera_calibration,
+        write_camera_calibration,
+    )
+    from .diligent import (
+        DiligentObject,
+        read_diligent,
+    )
+    from .formats import (
+        PLY_KINDS,
+        convert,
+        read_heightmap,
+        read_heightmap_csv,
+        read_heightmap_gwy,
+        read_heightmap_sdf,
+        read_heightmap_x3p,
+        read_heightmap_xyz,
+        write_heightmap,
+        write_heightmap_csv,
+        write_heightmap_gwy,
+        write_heightmap_sdf,
+        write_heightmap_x3p,
+        write_heightmap_xyz,
+        write_ply,
+        write_stl,
+    )
+    from .heightmap import (
+        read_heightmap_tiff,
+        write_heightmap_tiff,
+    )
+    from .images import (
+        read_image,
+        read_images,
+        write_image,
+    )
+    from .previews import (
+        write_calibration_residual_plot,
+        write_gray_preview,
+        write_height_preview,
+        write_normals_preview,
+    )
+    from .profiles import (
+        read_profile_csv,
+        write_profile_csv,
+    )
+    from .scan import (
+        read_scan,
+        source_digest,
+        write_scan,
+    )
 
 __all__ = [
     "PLY_KINDS",
@@ -61,9 +101,22 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "atomic_write_bytes",
+    "cad",
+    "calibration",
+    "check_new_path",
     "check_output_file",
     "check_output_folder",
     "convert",
+    "diligent",
+    "formats",
+    "gwyddion",
+    "heightmap",
+    "images",
+    "iso_formats",
+    "meshes",
+    "previews",
+    "procam",
+    "profiles",
     "read_camera_calibration",
     "read_diligent",
     "read_heightmap",
@@ -77,7 +130,9 @@ __all__ = [
     "read_images",
     "read_profile_csv",
     "read_scan",
+    "scan",
     "source_digest",
+    "text_formats",
     "write_calibration_residual_plot",
     "write_camera_calibration",
     "write_gray_preview",
@@ -96,3 +151,5 @@ __all__ = [
     "write_scan",
     "write_stl",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

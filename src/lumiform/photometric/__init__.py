@@ -10,18 +10,33 @@
 Normal integration, shared with the colour ring, is :mod:`lumiform.integrate`.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.photometric.nearlight import (
-    NearLightResult,
-    check_led_model,
-    check_light_positions,
-    led_factors,
-    solve_near,
-)
-from lumiform.photometric.shadows import ShadowHeights, heights_from_shadows
-from lumiform.photometric.solvers import METHODS, check_light_geometry, solve
-from lumiform.types import PhotometricResult
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        nearlight,
+        shadows,
+        solvers,
+    )
+    from .nearlight import (
+        NearLightResult,
+        check_led_model,
+        check_light_positions,
+        led_factors,
+        solve_near,
+    )
+    from .shadows import (
+        ShadowHeights,
+        heights_from_shadows,
+    )
+    from .solvers import (
+        METHODS,
+        PhotometricResult,
+        check_light_geometry,
+        solve,
+    )
 
 __all__ = [
     "METHODS",
@@ -33,6 +48,11 @@ __all__ = [
     "check_light_positions",
     "heights_from_shadows",
     "led_factors",
+    "nearlight",
+    "shadows",
     "solve",
     "solve_near",
+    "solvers",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -11,7 +11,6 @@ are recorded in the height map's ``meta`` so the result says how it was made.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,8 @@ from lumiform.errors import InputError
 from lumiform.measure import PartDimensions, Plane
 from lumiform.photometric.lightmodel import PointLights
 from lumiform.pipeline import ps_near
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.pipeline.plausibility import check_exposure, check_lambertian_fit
 from lumiform.types import HeightMap, PhotometricResult, Scan
@@ -36,12 +37,6 @@ __all__ = [
     "reconstruct_ps",
     "write_reconstruction",
 ]
-
-Progress = Callable[[str], None]
-
-
-def _quiet(_: str) -> None:
-    return None
 
 
 @dataclass(frozen=True)
@@ -356,9 +351,18 @@ def write_reconstruction(
     }
     with lio.atomic_folder(target, overwrite=overwrite) as tmp:
         lio.write_heightmap_tiff(tmp / "height.tiff", hm)
-        lio.write_height_preview(tmp / "height.png", hm, robust=False)
-        lio.write_normals_preview(tmp / "normals.png", reconstruction.photometric.normals)
-        lio.write_gray_preview(tmp / "albedo.png", reconstruction.photometric.albedo)
+        lio.write_height_preview(tmp / "height.png", hm)
+        lio.write_normals_preview(
+            tmp / "normals.png", reconstruction.photometric.normals, pixel_size_mm=hm.pixel_size_mm
+        )
+        lio.write_gray_preview(
+            tmp / "albedo.png",
+            reconstruction.photometric.albedo,
+            pixel_size_mm=hm.pixel_size_mm,
+            label="albedo",
+            unit="relative",
+            title="Albedo",
+        )
         lio.atomic_write_bytes(
             tmp / "results.json", (json.dumps(results, indent=2) + "\n").encode()
         )

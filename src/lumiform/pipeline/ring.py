@@ -28,6 +28,8 @@ from lumiform.colorring.model import ColorRingRig
 from lumiform.colorring.reconstruct import SOLVERS, reconstruct_ring
 from lumiform.colorring.sectors import reconstruct_sectors
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.pipeline.plausibility import check_exposure
 from lumiform.sim.camera import OrthographicCamera
@@ -71,6 +73,7 @@ def simulate_ring_scan(
     shape: tuple[int, int] = (240, 320),
     crosstalk: str = "bayer",
     seed: int = 0,
+    progress: Progress = _quiet,
 ) -> Scan:
     """Simulate a ring (or sector) scan of a part at the seed's 24 × 18 mm field.
 
@@ -87,6 +90,8 @@ def simulate_ring_scan(
         Channel mixing of the simulated camera.
     seed : int
         Noise seed.
+    progress : callable, keyword-only, optional
+        Called with a message as each render starts.
 
     Returns
     -------
@@ -117,14 +122,19 @@ def simulate_ring_scan(
     frames: dict[str, np.ndarray] = {}
     if mode == "ring":
         light = ColorRingLight(rig=SIM_RIG)
+        progress(f"rendering {part} under the colour rings")
         frames["part"] = render_color_ring(obj, light=light, seed=seed, **kw)[0][None]
+        progress("rendering the flat plate")
         frames["flat_target"] = render_color_ring("plate", light=light, seed=seed + 1, **kw)[0][
             None
         ]
+        progress("rendering the calibration sphere")
         frames["sphere"] = render_color_ring(_SPHERE, light=light, seed=seed + 2, **kw)[0][None]
     else:
         powers = (0.85, 0.7, 0.9)
+        progress(f"rendering {part} under the colour sectors")
         frames["part"] = render_color_sectors(obj, powers=powers, seed=seed, **kw)[0][None]
+        progress("rendering the calibration sphere")
         frames["sphere"] = render_color_sectors(_SPHERE, powers=powers, seed=seed + 2, **kw)[0][
             None
         ]
@@ -226,6 +236,7 @@ def reconstruct_ring_scan(
     passes: int = 3,
     integration: str = "auto",
     sense: str | None = None,
+    progress: Progress = _quiet,
 ) -> tuple[HeightMap, dict[str, Any]]:
     """Calibrate from the scan's targets and reconstruct its part.
 
@@ -243,6 +254,8 @@ def reconstruct_ring_scan(
         chooses the candidate whose rendered image fits best.
     sense : {"convex", "concave"}, optional
         For ``integration="eikonal"`` only.
+    progress : callable, keyword-only, optional
+        Called with a message as each step starts.
 
     Returns
     -------
@@ -277,7 +290,9 @@ def reconstruct_ring_scan(
     if scan.modality == "color_sectors":
         sphere = _target_sphere(scan)
         ball = _frame(scan, "sphere", "a sphere of known size")
+        progress("calibrating the colour sectors from the sphere")
         scal = calibrate_sectors(ball, sphere=sphere, pixel_size_mm=px)
+        progress("reconstructing the part")
         z = reconstruct_sectors(image, calibration=scal, pixel_size_mm=px)
         info.update(
             {"method": "sectors", "matrix": scal.matrix.tolist(), "residual": scal.residual_rms}
@@ -292,9 +307,11 @@ def reconstruct_ring_scan(
                 scan, "ring", also=" and the scan holds no flat_target and sphere images"
             )
         else:
+            progress("calibrating the ring from the plate and the sphere")
             cal = calibrate_from_targets(scan, px)
             info["calibration_from"] = "scan targets"
         info["calibration_hashes"] = calibration_hashes(scan)
+        progress(f"reconstructing the part ({solver} solver, {integration} height)")
         rec = reconstruct_ring(
             image,
             calibration=cal,
@@ -392,6 +409,6 @@ def write_ring_reconstruction(
     target = Path(out)
     with lio.atomic_folder(target, overwrite=overwrite) as tmp:
         lio.write_heightmap_tiff(tmp / "height.tiff", heightmap)
-        lio.write_height_preview(tmp / "height.png", heightmap, robust=False)
+        lio.write_height_preview(tmp / "height.png", heightmap)
         lio.atomic_write_bytes(tmp / "results.json", (json.dumps(info, indent=2) + "\n").encode())
     return target

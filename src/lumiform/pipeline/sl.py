@@ -27,6 +27,8 @@ from lumiform import io as lio
 from lumiform import structured
 from lumiform._checks import check_memory, check_seed
 from lumiform.errors import CalibrationError, InputError
+from lumiform.pipeline._progress import Progress
+from lumiform.pipeline._progress import quiet as _quiet
 from lumiform.pipeline.calibration import calibration_hashes, missing_calibration, rig_calibration
 from lumiform.pipeline.plausibility import check_distinct
 from lumiform.structured import DecodeResult, PatternSet, ReferencePlaneModel
@@ -181,12 +183,14 @@ def simulate_sl_scan(
     width_px: int = 640,
     height_px: int = 360,
     seed: int = 0,
+    progress: Progress = _quiet,
 ) -> Scan:
     """Simulate a seed-scheme scan on :func:`lumiform.sim.structured.seed_rig`, calibrated.
 
     The rig's L, t, d and pixel maps are calibrated from simulated screen
     captures (seed §2.3) and stored as ``[structured.model]``; the simulator's
-    own geometry goes to ``[truth]`` for comparison only.
+    own geometry goes to ``[truth]`` for comparison only. `progress` is
+    called with a message as each step starts.
     """
     from lumiform.sim import structured as sls
 
@@ -200,8 +204,11 @@ def simulate_sl_scan(
     )
     ps = structured.make_patterns(1024, 768)
     world = sls.make_scene(scene, distance_mm=distance_mm, radius_mm=radius_mm)
-    cap = sls.render_structured(world, ps, rig, seed=seed)
+    progress(f"rendering the {ps.n_patterns} patterns on the {scene}")
+    frames = sls.render_structured(world, ps, rig, seed=seed).captures  # truth maps dropped
+    progress("rendering the calibration screens at 0, 200, 300 and 400 mm")
     cc = sls.simulate_reference_calibration(rig, seed=seed + 1000)
+    progress("calibrating L, t, d from the screens (seed §2.3)")
     cal = structured.calibrate_reference_plane(
         cc.line_captures,
         cc.target_captures,
@@ -225,7 +232,7 @@ def simulate_sl_scan(
         "scene": {"name": scene, "distance_mm": distance_mm, "radius_mm": radius_mm},
         "truth": {"L_mm": rig.L_mm, "t_mm": rig.t_mm, "d_mm": rig.d_mm, "seed": seed},
     }
-    return Scan({"part": cap.captures}, meta)
+    return Scan({"part": frames}, meta)
 
 
 @dataclass(frozen=True)
@@ -402,7 +409,9 @@ def write_sl_reconstruction(
         lio.write_heightmap_tiff(tmp / "height.tiff", hm)
         if hm.mask.any():
             lio.write_ply(tmp / "points.ply", hm, kind="points")
-            lio.write_height_preview(tmp / "height.png", hm, robust=True)
+            lio.write_height_preview(
+                tmp / "height.png", hm, title="Height above the reference plane"
+            )
         with lio.atomic_file(tmp / "quality.tiff") as fh:
             tifffile.imwrite(fh, quality, software="lumiform")
         lio.atomic_write_bytes(

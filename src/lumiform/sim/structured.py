@@ -525,6 +525,7 @@ def _project(
 
 
 _FINE = 4  # samples per projector pixel of the blurred 1-D profiles
+_BAND_RAYS = 1 << 17  # camera rays traced at once by render_structured (a band of rows)
 _SIGMA_STEP = 0.25  # projector px between tabulated defocus levels
 
 
@@ -644,51 +645,79 @@ def render_structured(
     offsets = (np.arange(k) + 0.5) / k - 0.5
     xc, yc = grid_mm((height, width), (dx, dy))
     ox, oy = np.meshgrid(offsets * dx, -offsets * dy)
-    x_ref = xc[..., None] + ox.ravel()
-    y_ref = yc[..., None] + oy.ravel()
-    h, normals, hit, _ = world.intersect(x_ref, y_ref, zc)
-    h = np.where(hit, h, 0.0)
-    s = _scale(h, zc)
-    points = np.stack([x_ref * s, y_ref * s, h], axis=-1)
     qp = np.array([-rig.d_mm, 0.0, rig.L_mm])
-    u, v = _project(rig, patterns.shape, points[..., 0], points[..., 1], h)
-    to_proj = qp - points
-    to_proj /= np.linalg.norm(to_proj, axis=-1, keepdims=True)
-    cos_in = np.clip((np.asarray(normals) * to_proj).sum(axis=-1), 0.0, None)
-    lit_ok = hit & ~world.shadowed(points, qp)
     ph, pw = patterns.shape
-    inside = (u > -0.5) & (u < pw - 0.5) & (v > -0.5) & (v < ph - 0.5) & lit_ok
-    alb = _albedo_at(albedo, (height, width), points, k * k)
-    weight = rig.gain * alb * cos_in * inside
     lut = (np.arange(256) / 255.0) ** rig.gamma
     stack = patterns.stack
     axis = _profile_axis(stack)
+    profiles = None
     if axis is not None:
         profiles = lut[stack[:, 0, :] if axis == "x" else stack[:, :, 0]]
-        sigma = rig.defocus_sigma_px(h)
-        n_levels = max(1, int(np.ceil(float(sigma[hit].max(initial=0.0)) / _SIGMA_STEP)) + 2)
-        tables = _blurred_tables(profiles, n_levels)
-        lit = _sample_tables(tables, u if axis == "x" else v, sigma, inside)
-    else:  # 2-D patterns: sharp projector pixels, no defocus
-        iu = np.clip(np.floor(u + 0.5).astype(np.int64), 0, pw - 1)
-        iv = np.clip(np.floor(v + 0.5).astype(np.int64), 0, ph - 1)
-        flat = iv * pw + iu
-        lit = [np.where(inside, lut[p.ravel()[flat]], 0.0) for p in stack]
-    amb = rig.ambient * alb * hit
+    tables: np.ndarray | None = None
+    fixed_albedo = None if callable(albedo) else _albedo_at(albedo, (height, width), xc, k * k)
+    signals = np.empty((stack.shape[0], height, width))
+    # the rays in bands of camera rows: memory holds one band of k² rays per
+    # pixel, not the whole image's (every step below is per ray)
+    rows = max(1, _BAND_RAYS // (width * k * k))
+    for r0 in range(0, height, rows):
+        r1 = min(height, r0 + rows)
+        x_ref = xc[r0:r1, :, None] + ox.ravel()
+        y_ref = yc[r0:r1, :, None] + oy.ravel()
+        h, normals, hit, _ = world.intersect(x_ref, y_ref, zc)
+        h = np.where(hit, h, 0.0)
+        scale = _scale(h, zc)
+        points = np.stack([x_ref * scale, y_ref * scale, h], axis=-1)
+        u, v = _project(rig, patterns.shape, points[..., 0], points[..., 1], h)
+        to_proj = qp - points
+        to_proj /= np.linalg.norm(to_proj, axis=-1, keepdims=True)
+        cos_in = np.clip((np.asarray(normals) * to_proj).sum(axis=-1), 0.0, None)
+        lit_ok = hit & ~world.shadowed(points, qp)
+        inside = (u > -0.5) & (u < pw - 0.5) & (v > -0.5) & (v < ph - 0.5) & lit_ok
+        if fixed_albedo is None:
+            alb = _albedo_at(albedo, (height, width), points, k * k)
+        elif isinstance(fixed_albedo, np.ndarray):
+            alb = fixed_albedo[r0:r1]
+        else:
+            alb = fixed_albedo
+        weight = rig.gain * alb * cos_in * inside
+        if profiles is not None:
+            sigma = rig.defocus_sigma_px(h)
+            n_levels = max(1, int(np.ceil(float(sigma[hit].max(initial=0.0)) / _SIGMA_STEP)) + 2)
+            if tables is None or tables.shape[1] < n_levels:
+                # more levels than a band needs change nothing: a level's profile
+                # depends on its own sigma only, and no look-up reaches the last
+                tables = _blurred_tables(profiles, n_levels)
+            lit = _sample_tables(tables, u if axis == "x" else v, sigma, inside)
+        else:  # 2-D patterns: sharp projector pixels, no defocus
+            iu = np.clip(np.floor(u + 0.5).astype(np.int64), 0, pw - 1)
+            iv = np.clip(np.floor(v + 0.5).astype(np.int64), 0, ph - 1)
+            flat = iv * pw + iu
+            lit = [np.where(inside, lut[p.ravel()[flat]], 0.0) for p in stack]
+        amb = rig.ambient * alb * hit
+        for i, value in enumerate(lit):
+            signals[i, r0:r1] = (value * weight + amb).mean(axis=-1)
     rng = np.random.default_rng(seed)
-    frames = []
-    for value in lit:
-        signal = (value * weight + amb).mean(axis=-1)
+    frames = np.empty(signals.shape, cam.dtype)
+    for i, signal in enumerate(signals):
         if rig.blur_px > 0:
             signal = scipy.ndimage.gaussian_filter(signal, rig.blur_px, mode="nearest")
-        frames.append(cam.expose(signal, rng))
-    # Truth at pixel centres.
-    h0, _, hit0, obj0 = world.intersect(xc, yc, zc)
-    h0 = np.where(hit0, h0, np.nan)
-    s0 = _scale(np.nan_to_num(h0), zc)
-    pts0 = np.stack([xc * s0, yc * s0, h0], axis=-1)
-    u_t, v_t = _project(rig, patterns.shape, pts0[..., 0], pts0[..., 1], h0)
-    shadow0 = world.shadowed(np.nan_to_num(pts0), qp) & hit0
+        frames[i] = cam.expose(signal, rng)
+    del signals  # the float images: the truth below is computed without them
+    # Truth at pixel centres, in bands of rows too (each step is per pixel)
+    h0 = np.empty((height, width))
+    pts0 = np.empty((height, width, 3))
+    u_t, v_t = np.empty((height, width)), np.empty((height, width))
+    hit0, obj0, shadow0 = (np.empty((height, width), bool) for _ in range(3))
+    rows = max(1, _BAND_RAYS // width)
+    for r0 in range(0, height, rows):
+        b = slice(r0, min(height, r0 + rows))
+        hb, _, hit_b, obj_b = world.intersect(xc[b], yc[b], zc)
+        hb = np.where(hit_b, hb, np.nan)
+        s0 = _scale(np.nan_to_num(hb), zc)
+        pts = np.stack([xc[b] * s0, yc[b] * s0, hb], axis=-1)
+        u_t[b], v_t[b] = _project(rig, patterns.shape, pts[..., 0], pts[..., 1], hb)
+        shadow0[b] = world.shadowed(np.nan_to_num(pts), qp) & hit_b
+        h0[b], pts0[b], hit0[b], obj0[b] = hb, pts, hit_b, obj_b
     if patterns.axis == "x":
         truth = u_t
     elif patterns.axis == "y":
@@ -697,7 +726,7 @@ def render_structured(
         truth = np.stack([u_t, v_t])
     model = rig.reference_model(patterns) if patterns.axis == "x" else None
     return SLCapture(
-        captures=np.stack(frames),
+        captures=frames,
         projector_px=truth,
         height_mm=h0,
         mask=np.asarray(obj0 & hit0, dtype=bool),
@@ -808,14 +837,13 @@ def simulate_reference_calibration(
     lines = make_line_patterns(pw, ph, cols, line_px=3)
     white = PatternSet(np.full((1, ph, pw), 255, np.uint8), "white", "x", ("white",))
     albedo = line_target_albedo(target_pitch_mm, offset_mm=0.37)
-    line_caps, target_caps = [], []
+    # filled in place: a list of captures and its np.stack would hold them twice
+    shape, dtype = rig.camera.shape, rig.camera.dtype
+    line_caps = np.empty((len(distances_mm), lines.n_patterns, *shape), dtype)
+    target_caps = np.empty((len(distances_mm), *shape), dtype)
     for i, z in enumerate(distances_mm):
-        line_caps.append(render_structured(PlaneScene(z), lines, rig, seed=seed + 2 * i).captures)
-        target_caps.append(
-            render_structured(
-                PlaneScene(z), white, rig, albedo=albedo, seed=seed + 2 * i + 1
-            ).captures[0]
-        )
-    return CalibrationCaptures(
-        np.stack(line_caps), np.stack(target_caps), tuple(distances_mm), lines, target_pitch_mm
-    )
+        line_caps[i] = render_structured(PlaneScene(z), lines, rig, seed=seed + 2 * i).captures
+        target_caps[i] = render_structured(
+            PlaneScene(z), white, rig, albedo=albedo, seed=seed + 2 * i + 1
+        ).captures[0]
+    return CalibrationCaptures(line_caps, target_caps, tuple(distances_mm), lines, target_pitch_mm)

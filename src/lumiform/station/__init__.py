@@ -30,43 +30,46 @@ Production (:mod:`~lumiform.station.run`, :mod:`~lumiform.station.repeat`)
     demo recipe.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.station.builtin import BUILTIN_FOLDER, builtin_station
-from lumiform.station.calibrations import (
-    CalibrationOutcome,
-    calibrate_camera_into_rig,
-    calibrate_lights,
-    calibrate_reference_plane,
-    calibrate_ring_into_rig,
-)
-from lumiform.station.recipes import (
-    RecipeCheck,
-    RecipeVersion,
-    archive_recipe,
-    check_recipe,
-    draw_recipe,
-    load_recipe_version,
-    recipe_versions,
-)
-from lumiform.station.repeat import (
-    RepeatabilityRow,
-    RepeatabilityStudy,
-    repeatability_study,
-    studies_in,
-)
-from lumiform.station.rigfile import (
-    CalibrationStatus,
-    RigStatus,
-    check_calibrations,
-    rig_status,
-    rig_template,
-    software_version,
-    update_calibration,
-    write_rig_template,
-)
-from lumiform.station.run import PartRecord, RunSummary, Station
-from lumiform.station.teach import Proposal, TeachResult, teach, teach_from_rig, teach_heightmaps
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from .builtin import BUILTIN_FOLDER, builtin_station
+    from .calibrations import (
+        CalibrationOutcome,
+        calibrate_camera_into_rig,
+        calibrate_lights,
+        calibrate_reference_plane,
+        calibrate_ring_into_rig,
+    )
+    from .recipes import (
+        RecipeCheck,
+        RecipeVersion,
+        archive_recipe,
+        check_recipe,
+        draw_recipe,
+        load_recipe_version,
+        recipe_versions,
+    )
+    from .repeat import (
+        RepeatabilityRow,
+        RepeatabilityStudy,
+        repeatability_study,
+        studies_in,
+    )
+    from .rigfile import (
+        CalibrationStatus,
+        RigStatus,
+        check_calibrations,
+        rig_status,
+        rig_template,
+        software_version,
+        update_calibration,
+        write_rig_template,
+    )
+    from .run import PartRecord, RunSummary, Station
+    from .teach import Proposal, TeachResult, teach, teach_from_rig, teach_heightmaps
 
 __all__ = [
     "BUILTIN_FOLDER",
@@ -104,3 +107,5 @@ __all__ = [
     "update_calibration",
     "write_rig_template",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

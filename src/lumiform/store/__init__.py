@@ -16,22 +16,47 @@ pipeline, reports and the station. Every reader raises
 the fix; every file is written atomically.
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from lumiform.store.backends import DEFAULT_STORE, default_store, open_store
-from lumiform.store.export import write_results_csv
-from lumiform.store.files import (
-    read_golden_model,
-    read_recipe,
-    read_reference,
-    read_result,
-    reference_for,
-    result_json,
-    write_golden_model,
-    write_result,
-)
-from lumiform.store.sql import APPLICATION_ID, SCHEMA_VERSION, Store, StoredInspection
-from lumiform.store.sqlite import ResultStore, SQLiteStore
+from lumiform._lazy import attach
+
+if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import graph
+    from . import (
+        backends,
+        export,
+        files,
+        postgres,
+        sql,
+        sqlite,
+    )
+    from .backends import (
+        DEFAULT_STORE,
+        default_store,
+        open_store,
+    )
+    from .export import (
+        write_results_csv,
+    )
+    from .files import (
+        read_golden_model,
+        read_recipe,
+        read_reference,
+        read_result,
+        reference_for,
+        result_json,
+        write_golden_model,
+        write_result,
+    )
+    from .sql import (
+        APPLICATION_ID,
+        SCHEMA_VERSION,
+        Store,
+        StoredInspection,
+    )
+    from .sqlite import (
+        ResultStore,
+        SQLiteStore,
+    )
 
 __all__ = [
     "APPLICATION_ID",
@@ -41,15 +66,23 @@ __all__ = [
     "SQLiteStore",
     "Store",
     "StoredInspection",
+    "backends",
     "default_store",
+    "export",
+    "files",
     "open_store",
+    "postgres",
     "read_golden_model",
     "read_recipe",
     "read_reference",
     "read_result",
     "reference_for",
     "result_json",
+    "sql",
+    "sqlite",
     "write_golden_model",
     "write_result",
     "write_results_csv",
 ]
+
+__getattr__, __dir__ = attach(__name__, __file__)

@@ -19,19 +19,23 @@ import os
 import zipfile
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lumiform._schema import FileModel, NonNegative, PositivePair, PositiveWhole, validate_file
 from lumiform.errors import InputError
-from lumiform.inspect import GoldenModel, InspectionResult, Recipe, parse_recipe
 from lumiform.inspect.cad import render_heightmap
+from lumiform.inspect.recipe import Recipe
+from lumiform.inspect.recipe_parse import parse_recipe
+from lumiform.inspect.verdict import InspectionResult
 from lumiform.io._atomic import atomic_write_bytes
 from lumiform.io.cad import read_cad_triangles
-from lumiform.io.formats import read_heightmap
 from lumiform.io.images import _read_bytes
 from lumiform.types import HeightMap
+
+if TYPE_CHECKING:  # the comparison (OpenCV, SciPy) and the map readers load on first use
+    from lumiform.inspect.compare import GoldenModel
 
 __all__ = [
     "read_golden_model",
@@ -84,6 +88,8 @@ def read_reference(recipe: Recipe, /) -> HeightMap | GoldenModel | None:
             "map's grid; load it with lumiform.store.files.reference_for(recipe, heightmap)."
         )
     if ref.heightmap is not None:
+        from lumiform.io.formats import read_heightmap
+
         return read_heightmap(base / ref.heightmap)
     if ref.golden_model is None:  # parse_recipe guarantees one of the two
         raise InputError(f"{recipe.source}: [reference] names no heightmap or golden_model.")
@@ -199,6 +205,8 @@ def read_golden_model(path: str | os.PathLike[str], /) -> GoldenModel:
             f"golden model {p}: `spread_mm` holds negative or non-finite values where the mean "
             "is valid; the file is damaged: build it again."
         )
+    from lumiform.inspect.compare import GoldenModel
+
     return GoldenModel(
         mean=HeightMap(mean, head.pixel_size_mm, {"source": str(p)}),
         spread_mm=spread,
