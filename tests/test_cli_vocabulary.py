@@ -123,7 +123,8 @@ def test_former_option_names_work_for_one_release_and_warn(tmp_path, capsys):
     assert main(args) == 2 and "give --size only" in capsys.readouterr().err
     args = ["reconstruct", "ps", str(tmp_path / "none"), "--out", str(tmp_path / "o")]
     assert main([*args, "--method", "magic"]) == 2
-    assert "--solver must be one of ls, robust, trimmed; got 'magic'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--solver must be one of ls, robust, trimmed, specular; got 'magic'" in err
 
 
 @pytest.mark.slow

@@ -128,6 +128,11 @@ def test_guard_band_in_recipe_default_round_trip_and_invalid():
         parse_recipe(RULE.format(extra="guard_band = -1.0"))
 
 
+def _defect(entry: dict) -> Defect:
+    """A Defect as a stored result holds it (lists for the tuples)."""
+    return Defect(**{k: tuple(v) if isinstance(v, list) else v for k, v in entry.items()})
+
+
 def test_stored_defect_without_uncertainty_uses_measured_values():
     """A defect stored before the uncertainties existed (no depth_mm, no sigmas): the rule
     compares its area and its largest depth as before."""
@@ -137,10 +142,10 @@ def test_stored_defect_without_uncertainty_uses_measured_values():
         "peak_deviation_mm": -0.06, "centroid_mm": [0, 0], "bbox_mm": [0, 0, 1, 1],
         "length_mm": 1.0, "width_mm": 1.0, "n_pixels": 170, "threshold_mm": 0.025,
     }  # fmt: skip
-    old = Defect.from_dict(data)
+    old = _defect(data)
     assert old.depth_mm is None and old.area_sigma_mm2 is None
     assert judge(recipe, {}, [old])[0] == "PASS"
-    assert judge(recipe, {}, [Defect.from_dict({**data, "area_mm2": 1.0})])[0] == "FAIL"
-    again = Defect.from_dict({**data, "depth_mm": 0.05, "area_sigma_mm2": 0.01})
+    assert judge(recipe, {}, [_defect({**data, "area_mm2": 1.0})])[0] == "FAIL"
+    again = _defect({**data, "depth_mm": 0.05, "area_sigma_mm2": 0.01})
     assert again.to_dict()["area_sigma_mm2"] == 0.01
     assert judge(recipe, {}, [again])[0] == "FAIL"  # 0.99 + 2 · 0.01 >= 1

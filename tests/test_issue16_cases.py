@@ -120,9 +120,9 @@ def test_scan_toml_values_that_crashed_are_one_line_errors(
     [
         ["simulate", "ps", "--seed", "-1"],
         ["simulate", "ring", "--seed", "-1", "--size", "40x30"],
-        ["simulate", "sl", "--seed", "-1", "--width", "64", "--height", "36"],
+        ["simulate", "sl", "--seed", "-1", "--size", "64x36"],
         ["demo", "--seed", "-1"],
-        ["demo", "inspection", "--seed", "-1", "--parts", "2"],
+        ["demo", "inspection", "--seed", "-1", "--count", "2"],
     ],
 )
 def test_negative_seed_is_an_input_error(tmp_path, capsys, args):
@@ -133,16 +133,16 @@ def test_negative_seed_is_an_input_error(tmp_path, capsys, args):
 
 
 def test_zero_camera_width_is_an_input_error(tmp_path, capsys):
-    line = _refused(capsys, ["simulate", "sl", "--width", "0", "--out", str(tmp_path / "o")])
-    assert "`width_px` must be a whole number of pixels >= 2; got 0" in line  # ZeroDivision
+    line = _refused(capsys, ["simulate", "sl", "--size", "0x360", "--out", str(tmp_path / "o")])
+    assert "--size must be at least 16x16 pixels; got 0x360" in line  # was a ZeroDivisionError
 
 
 @pytest.mark.parametrize(
     "args",
     [
-        ["simulate", "sl", "--width", "100000000", "--height", "36"],
+        ["simulate", "sl", "--size", "100000000x36"],
         ["simulate", "ring", "--size", "200000x200000"],
-        ["sl", "patterns", "--width", "100000000"],
+        ["sl", "patterns", "--size", "100000000x768"],
     ],
 )
 def test_work_larger_than_memory_is_refused_before_allocating(tmp_path, capsys, args):

@@ -274,7 +274,7 @@ def check_memory(nbytes: float, what: str, fix: str) -> None:
     what : str
         The work, for the message (``"a 20000 x 20000 px simulation"``).
     fix : str
-        What to do instead (``"give a smaller --width/--height"``).
+        What to do instead (``"give a smaller --size"``).
 
     Raises
     ------

@@ -219,6 +219,9 @@ class _DefectEntry(FileModel):
     max_score: NonNegative | None = None
     threshold_mm: Positive | None = None
     threshold_sigma: Positive | None = None
+    depth_mm: NonNegative | None = None
+    depth_sigma_mm: NonNegative | None = None
+    area_sigma_mm2: NonNegative | None = None
 
 
 class _RecipeEntry(FileModel):

@@ -200,7 +200,7 @@ def simulate_sl_scan(
         # 1600 x 1200: 0.64 and 8 GB), for the captures and the calibration targets
         4500.0 * width_px * height_px,
         f"simulating a {width_px} x {height_px} px structured-light scan",
-        "simulate a smaller camera (`width_px`, `height_px`; --width/--height)",
+        "simulate a smaller camera (--size WIDTHxHEIGHT)",
     )
     ps = structured.make_patterns(1024, 768)
     world = sls.make_scene(scene, distance_mm=distance_mm, radius_mm=radius_mm)
