@@ -3,7 +3,7 @@
 A pyramid with a flat pocket (dent) and a paraboloid bump of known positions is
 inspected against its golden map; the report must hold the verdict, every
 measurement and defect, decodable embedded PNGs equal to the files beside it,
-no network reference (plotly.js inlined once, no http(s) script or src), escaped
+no network reference (the plotly.js bundle embedded once, no http(s) script or src), escaped
 recipe and rig text, and be written atomically.
 """
 
@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import base64
 import errno
+import gzip
+import hashlib
+import json
 import os
 import re
 from html.parser import HTMLParser
@@ -26,6 +29,8 @@ from lumiform.inspect import InspectionResult, inspect_heightmap, parse_recipe
 from lumiform.io._atomic import temporary_leftovers
 from lumiform.report import build_report_html, render_figures
 from lumiform.report.figures import defect_profiles
+from lumiform.report.html import relink_plotly
+from lumiform.report.interactive import PLOT_LOADER_JS, PLOTLY_BUNDLE
 from lumiform.report.write import figures_folder, write_report
 from lumiform.sim import render_truth
 from lumiform.types import HeightMap
@@ -114,9 +119,12 @@ def _references(page: str) -> list[str]:
     return parser.refs
 
 
+_BUNDLE = '<script id="lf-plotly-gz" type="application/gzip;base64">'
+
+
 def _without_plotly_js(page: str) -> str:
-    """The page with the inlined plotly.js library cut out."""
-    start = page.index("<script>/**\n* plotly.js v")
+    """The page with the embedded plotly.js bundle cut out."""
+    start = page.index(_BUNDLE)
     end = page.index("</script>", start)
     return page[:start] + page[end:]
 
@@ -143,9 +151,17 @@ def test_report_is_self_contained_and_complete(tmp_path, inspected):
     rest = _without_plotly_js(page)
     assert "http://" not in rest and "https://" not in rest and "//cdn" not in rest
     assert "Content-Security-Policy" in page and "default-src 'none'" in page
-    # plotly.js inlined exactly once, and its figures drawn with it
-    assert page.count("* plotly.js v") == 1
-    assert page.count("Plotly.newPlot(") == 1 + len(result.defects)  # 3D view + profiles
+    # the plotly.js bundle embedded exactly once (gzip, base64: the recorded build), one
+    # loader, and a data block per figure: the 3D view and a profile per defect
+    assert page.count(_BUNDLE) == 1
+    packed = re.search(re.escape(_BUNDLE) + r"([A-Za-z0-9+/=]+)</script>", page).group(1)
+    bundle = gzip.decompress(base64.b64decode(packed))
+    assert hashlib.sha256(bundle).hexdigest() == PLOTLY_BUNDLE["sha256"]
+    assert bundle.startswith(
+        b"/**\n* plotly.js (gl3d - minified) v" + PLOTLY_BUNDLE["version"].encode()
+    )
+    assert page.count("Plotly.newPlot(") == 1
+    assert page.count('type="application/json" data-plot=') == 1 + len(result.defects)
     assert 'id="lf-3d"' in page and "displaylogo" in page
     assert re.search(r'id="verdict">FAIL<', page)
     assert '<div class="lamp red on">' in page and '<div class="lamp green">' in page
@@ -205,13 +221,17 @@ def test_recipe_and_rig_text_is_escaped(tmp_path, inspected):
     assert "&lt;script&gt;alert(&#x27;x&#x27;)&lt;/script&gt;" in page
     assert "<img src=x" not in page and "&lt;img src=x onerror=alert(2)&gt;" in page
     assert "width &lt;b&gt;" in page and "<b>" not in page
-    # only plotly.js and the plots' own scripts; nothing from the recipe breaks out of them
-    scripts = re.findall(r"<script\b[^>]*>(.*?)</script>", page, re.S)
+    # only the bundle, the plots' JSON and the loader; nothing from the recipe breaks out
+    scripts = re.findall(r"<script\b([^>]*)>(.*?)</script>", page, re.S)
     n_profiles = sum(p.name.startswith("profile_") for p in files.figures)
-    assert len(scripts) == len(re.findall(r"<script\b", page)) == 2 + n_profiles
-    assert scripts[0].lstrip().startswith("/**\n* plotly.js v")
-    assert all(s.strip().startswith("window.PLOTLYENV") for s in scripts[1:])
-    assert not any("alert" in s for s in scripts[1:])
+    assert len(scripts) == len(re.findall(r"<script\b", page)) == 3 + n_profiles
+    kinds = [attrs.strip() for attrs, _ in scripts]
+    assert kinds[0] == 'type="application/json" data-plot="lf-3d"'
+    assert kinds[-2:] == ['id="lf-plotly-gz" type="application/gzip;base64"', ""]
+    assert scripts[-1][1] == PLOT_LOADER_JS
+    for _attrs, text in scripts[:-2]:
+        json.loads(text)  # data, and the recipe's text inside it stays data
+        assert "</" not in text and "<script" not in text
     title = re.search(r"<title>(.*?)</title>", page).group(1)
     assert "&lt;script&gt;" in title and "&amp; co" in title
 
@@ -327,43 +347,49 @@ def test_3d_view_is_decimated_block_means(tmp_path):
         surface.z_mm[2:, 2:], (0.01 * X - 0.02 * Y + 3.0)[2:, 2:], atol=1e-9
     )
     page = write_report(tmp_path / "big.html", result, heightmap=hm).html.read_text("utf-8")
-    # the arrays travel as base64 float32; the page stays small beside plotly.js (~4.8 MB)
+    # the arrays travel as base64 float32; with the bundle (0.74 MB) well under 2 MB
     assert '"dtype":"f4"' in page
-    assert len(_without_plotly_js(page).encode()) < 1_500_000
+    assert len(_without_plotly_js(page).encode()) < 600_000
+    assert len(page.encode()) < 1_400_000
 
 
 _STUB = """
-global.window = {};
-global.document = { getElementById: (id) => ({ id }) };
-global.Plotly = { newPlot: (id, data, layout, config) => {
-  console.log(JSON.stringify({ id, types: data.map((d) => d.type),
-    shape: data[0].z ? data[0].z.shape : null, logo: config.displaylogo }));
-} };
 const fs = require("fs");
-for (const f of process.argv.slice(2)) { eval(fs.readFileSync(f, "utf8")); }
+const page = fs.readFileSync(process.argv[2], "utf8");
+const re = /<script type="application\\/json" data-plot="([^"]+)">(.*?)<\\/script>/gs;
+const blocks = [...page.matchAll(re)].map((m) => ({ id: m[1], text: m[2] }));
+global.document = {
+  querySelectorAll: () => blocks.map((b) => ({ textContent: b.text, getAttribute: () => b.id })),
+  getElementById: (id) => ({ id }),
+};
+global.window = { Plotly: { newPlot: (div, data, layout, config) => {
+  console.log(JSON.stringify({ id: div.id, types: data.map((d) => d.type),
+    shape: data[0].z ? data[0].z.shape : null, logo: config.displaylogo }));
+} } };
+eval(fs.readFileSync(process.argv[3], "utf8"));
 """
 
 
-def test_plot_scripts_run_and_plotly_js_parses(tmp_path, inspected):
-    """Each plot's script calls Plotly.newPlot with its traces (node.js, with a stub Plotly)."""
-    import json
+def test_plot_loader_draws_every_figure_and_the_bundle_parses(tmp_path, inspected):
+    """The loader calls Plotly.newPlot once per figure with its traces (node.js, stub Plotly);
+    the embedded bundle is valid JavaScript. (A real browser draws them: test_web_browser.)"""
     import shutil
     import subprocess
 
     node = shutil.which("node")
     if node is None:
         pytest.skip("node.js is not installed")
-    _files, page = _write(tmp_path, inspected)
-    scripts = re.findall(r"<script\b[^>]*>(.*?)</script>", page, re.S)
-    paths = []
-    for i, text in enumerate(scripts):
-        paths.append(tmp_path / f"s{i}.js")
-        paths[-1].write_text(text, encoding="utf-8")
-    check = subprocess.run([node, "--check", str(paths[0])], capture_output=True, check=False)
-    assert check.returncode == 0, check.stderr  # the inlined plotly.js is valid JavaScript
+    files, page = _write(tmp_path, inspected)
+    packed = re.search(re.escape(_BUNDLE) + r"([A-Za-z0-9+/=]+)</script>", page).group(1)
+    (tmp_path / "plotly.js").write_bytes(gzip.decompress(base64.b64decode(packed)))
+    check = subprocess.run(
+        [node, "--check", str(tmp_path / "plotly.js")], capture_output=True, check=False
+    )
+    assert check.returncode == 0, check.stderr
     (tmp_path / "stub.js").write_text(_STUB, encoding="utf-8")
+    (tmp_path / "loader.js").write_text(PLOT_LOADER_JS, encoding="utf-8")
     run = subprocess.run(
-        [node, str(tmp_path / "stub.js"), *map(str, paths[1:])],
+        [node, str(tmp_path / "stub.js"), str(files.html), str(tmp_path / "loader.js")],
         capture_output=True,
         text=True,
         check=True,
@@ -376,3 +402,31 @@ def test_plot_scripts_run_and_plotly_js_parses(tmp_path, inspected):
     assert calls[0]["types"] == ["surface", "scatter3d"] and calls[0]["shape"] == "120, 120"
     assert all(c["logo"] is False for c in calls)
     assert all(c["types"] == ["scatter", "scatter"] for c in calls[1:])
+
+
+def test_relink_plotly_swaps_the_embedded_bundle_for_the_served_copy(tmp_path, inspected):
+    _files, page = _write(tmp_path, inspected)
+    linked = relink_plotly(page, "/static/plotly-gl3d.min.js")
+    assert _BUNDLE not in linked and len(linked) < len(page) - 700_000
+    assert linked.count('<script src="/static/plotly-gl3d.min.js"></script>') == 1
+    assert "script-src 'self' 'unsafe-inline' 'unsafe-eval'" in linked
+    assert linked.count("default-src 'none'") == 1
+    # the rest of the page is untouched
+    start = page.index(_BUNDLE)
+    rest_before = page[:start] + page[page.index("</script>", start) + len("</script>") :]
+    rest_after = linked.replace('<script src="/static/plotly-gl3d.min.js"></script>', "")
+    assert rest_after == rest_before.replace("script-src 'unsafe", "script-src 'self' 'unsafe", 1)
+    assert relink_plotly(linked, "/static/x.js") == linked  # nothing embedded any more
+    for bad in (
+        "https://cdn.example/plotly.js",
+        "//evil/p.js",
+        '/x" onload="alert(1)',
+        "javascript:1",
+    ):
+        with pytest.raises(InputError, match="serving origin"):
+            relink_plotly(page, bad)
+    result, meas = inspected
+    served = build_report_html(result, heightmap=meas, plotly_src="/static/p.js")
+    assert '<script src="/static/p.js"></script>' in served and _BUNDLE not in served
+    with pytest.raises(InputError, match="serving origin"):
+        build_report_html(result, heightmap=meas, plotly_src="http://cdn/p.js")

@@ -278,6 +278,18 @@ def test_store_roundtrip_and_queries(store_url, results):
         # naive datetimes are UTC; queries combine with AND
         assert store.count(verdict="FAIL", since=datetime(2026, 1, 31, 8, 2)) == 2
         assert [r.part_id for r in store.query(limit=2)] == ["P000", "P001"]
+        # pages of the history, newest first (the station's Results page)
+        newest = [r.part_id for r in store.query(newest_first=True)]
+        assert newest == [f"P{k:03d}" for k in range(5, -1, -1)]
+        assert [r.part_id for r in store.query(newest_first=True, limit=2, offset=2)] == [
+            "P003",
+            "P002",
+        ]
+        assert [r.part_id for r in store.query(offset=4)] == ["P004", "P005"]
+        assert [r.part_id for r in store.query(verdict="FAIL", limit=5, offset=1)] == [
+            "P003",
+            "P005",
+        ]
         assert store.query(part_id="P004")[0].verdict == "PASS"
         # time orders rows, not insertion: an older time inserted last comes first
         early = store.add(good, part_id="early", time=T0 - timedelta(hours=1))
@@ -293,6 +305,8 @@ def test_store_roundtrip_and_queries(store_url, results):
             store.query(since="yesterday")
         with pytest.raises(InputError, match="limit"):
             store.query(limit=-1)
+        with pytest.raises(InputError, match="offset"):
+            store.query(offset=-3)
     with pytest.raises(InputError, match="closed"):
         store.count()
 

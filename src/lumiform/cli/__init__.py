@@ -21,6 +21,7 @@ from lumiform.cli import (  # noqa: F401  (each module registers its commands on
     measure,
     reconstruct,
     results,
+    serve,
     simulate,
     sl,
 )

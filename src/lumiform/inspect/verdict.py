@@ -37,6 +37,7 @@ __all__ = [
     "RESULT_FORMAT",
     "InspectionResult",
     "Judgement",
+    "counts_defect",
     "judge",
     "rejudge",
     "take_measurements",
@@ -257,6 +258,16 @@ def _judge_measurement(spec: MeasurementSpec, value: float | None) -> Judgement:
     else:
         passed, reason = True, f"{value:.6g} {unit} within {limits} {unit}"
     return Judgement(spec.name, "measurement", passed, reason, value, lo, hi, unit)
+
+
+def counts_defect(rule: DefectRule, defect: Defect, /) -> bool:
+    """Whether `rule` counts `defect`.
+
+    It does when the defect was found with the rule's thresholds, is of its
+    kinds, lies in its region (by the centroid) and has at least its minimum
+    area, depth and volume.
+    """
+    return _matches(rule, defect)
 
 
 def _matches(rule: DefectRule, d: Defect) -> bool:

@@ -4,9 +4,13 @@
 the network to open: no external scripts, fonts or style sheets. The map
 figures (matplotlib, :mod:`lumiform.report.figures`) are PNGs embedded as
 ``data:`` URIs; the interactive 3D view and the profile plots are plotly
-figures (:mod:`lumiform.report.interactive`) with plotly.js inlined once; a
+figures (:mod:`lumiform.report.interactive`) drawn by plotly.js's gl3d
+partial bundle, embedded once as gzip + base64 (0.74 MB instead of the 4.8 MB
+of the full library) and unpacked by the page's one loader script; a
 Content-Security-Policy ``<meta>`` tells the browser to load nothing else
-(``default-src 'none'``). Every text that comes from a recipe, a result or rig
+(``default-src 'none'``). Pages served by ``lumiform serve`` load the same
+bundle from the application instead (``plotly_src=``, :func:`relink_plotly`),
+so the browser fetches it once and caches it. Every text that comes from a recipe, a result or rig
 metadata is HTML-escaped (:func:`html.escape`) and none of it goes into the
 plots, so a recipe named ``</script><script>…`` is shown as text and never run.
 
@@ -31,12 +35,19 @@ from typing import Any
 
 import numpy as np
 
+from lumiform.errors import InputError
 from lumiform.inspect import InspectionResult, Judgement, MeasurementSpec, Recipe
 from lumiform.report.figures import ReportFigures, render_figures
-from lumiform.report.interactive import figure_html, plotly_js, profile_plot, surface_figure
+from lumiform.report.interactive import (
+    PLOT_LOADER_JS,
+    figure_block,
+    plotly_bundle_gz,
+    profile_plot,
+    surface_figure,
+)
 from lumiform.types import HeightMap
 
-__all__ = ["build_report_html", "tolerance_text"]
+__all__ = ["SERVED_CSP", "build_report_html", "relink_plotly", "tolerance_text"]
 
 _UNITS = {"mm3": "mm³", "mm2": "mm²", "1": ""}
 
@@ -46,6 +57,14 @@ _CSP = (
     "default-src 'none'; img-src data: blob:; style-src 'unsafe-inline'; "
     "script-src 'unsafe-inline' 'unsafe-eval'; base-uri 'none'; form-action 'none'"
 )
+#: The policy of a page served with the bundle from its own origin (`plotly_src`,
+#: :func:`relink_plotly`): as the standalone page's, plus that origin's scripts.
+SERVED_CSP = _CSP.replace("script-src ", "script-src 'self' ")
+
+_CSP_META = '<meta http-equiv="Content-Security-Policy" content="{}">'
+
+# the embedded bundle: gzip file as base64 in a data block the loader unpacks
+_BUNDLE_OPEN = '<script id="lf-plotly-gz" type="application/gzip;base64">'
 
 _STYLE = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Arial,sans-serif;margin:0;
@@ -317,6 +336,7 @@ def build_report_html(
     figures: ReportFigures | None = None,
     title: str | None = None,
     generated: datetime | None = None,
+    plotly_src: str | None = None,
 ) -> str:
     """The inspection report as one self-contained HTML page.
 
@@ -339,12 +359,21 @@ def build_report_html(
         Page title; default ``"<verdict> — <recipe name>"``.
     generated : datetime, keyword-only, optional
         Time stamp printed on the page (default now, UTC).
+    plotly_src : str, keyword-only, optional
+        A same-origin URL of the plotly.js bundle (``lumiform serve``'s
+        ``/static/…``) to load instead of embedding it; the page then needs
+        that server.
 
     Returns
     -------
     str
-        The page (UTF-8 text, no external references).
+        The page (UTF-8 text; without `plotly_src`, no external references).
     """
+    if plotly_src is not None and not _is_local_path(plotly_src):
+        raise InputError(
+            f"`plotly_src` must be a path on the serving origin such as "
+            f"'/static/plotly-gl3d.min.js'; got {plotly_src!r}."
+        )
     if figures is None:
         figures = render_figures(result, heightmap)
     when = (generated or datetime.now(UTC)).isoformat(timespec="seconds")
@@ -355,7 +384,7 @@ def build_report_html(
     parts: list[str] = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
-        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
+        _CSP_META.format(_CSP if plotly_src is None else SERVED_CSP),
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         '<meta name="generator" content="lumiform">',
         f"<title>{_e(page_title)}</title><style>{_STYLE}</style></head><body><main>",
@@ -457,7 +486,7 @@ def build_report_html(
         )
         interactive.append(
             '<div class="plot">'
-            + figure_html(surface_figure(figures.surface, result.defects), "lf-3d")
+            + figure_block(surface_figure(figures.surface, result.defects), "lf-3d")
             + "</div>"
         )
     profile_items = [
@@ -475,13 +504,10 @@ def build_report_html(
                 f"({_e(d.kind)}) at ({d.centroid_mm[0]:.3f}, {d.centroid_mm[1]:.3f}) mm: "
                 "deviation along x and y through the centroid, ± threshold dashed, extent "
                 f"shaded{_e(file_note)}.</div>"
-                + figure_html(profile_plot(pair, threshold_mm=d.threshold_mm), f"lf-profile-{i}")
+                + figure_block(profile_plot(pair, threshold_mm=d.threshold_mm), f"lf-profile-{i}")
                 + "</div>"
             )
-    if interactive:
-        # plotly.js once, before the first plot (each plot's script calls Plotly.newPlot)
-        parts.append(f"<script>{plotly_js()}</script>")
-        parts.extend(interactive)
+    parts.extend(interactive)
 
     parts.append('<h2 id="recipe">Recipe</h2>')
     parts.append(_recipe_section(result, recipe))
@@ -499,5 +525,53 @@ def build_report_html(
         if rig is not None
         else '<p class="empty">No rig metadata given.</p>'
     )
-    parts.append("</main></body></html>")
+    parts.append("</main>")
+    if interactive:  # the library once, after the plots' data blocks, then the loader
+        if plotly_src is None:
+            packed = base64.b64encode(plotly_bundle_gz()).decode("ascii")
+            parts.append(f"{_BUNDLE_OPEN}{packed}</script>")
+        else:
+            parts.append(f'<script src="{_e(plotly_src)}"></script>')
+        parts.append(f"<script>{PLOT_LOADER_JS}</script>")
+    parts.append("</body></html>")
     return "\n".join(parts) + "\n"
+
+
+def _is_local_path(url: str) -> bool:
+    """A path on the serving origin: starts with one ``/``, no scheme, no quotes."""
+    return (
+        isinstance(url, str)
+        and url.startswith("/")
+        and not url.startswith("//")
+        and not any(c in url for c in "\"'<>\\ ")
+        and ":" not in url.split("?", 1)[0]
+    )
+
+
+def relink_plotly(page: str, src: str, /) -> str:
+    """A standalone report page made to load plotly.js from `src` instead of its own copy.
+
+    What ``lumiform serve`` does to a stored report before sending it: the
+    embedded bundle (0.74 MB) becomes ``<script src=…>`` of the application's
+    cached copy and the page's Content-Security-Policy allows that one origin's
+    scripts. Pages without the embedded bundle are returned unchanged.
+
+    Parameters
+    ----------
+    page : str
+        A page written by :func:`build_report_html`.
+    src : str
+        A same-origin path, e.g. ``"/static/plotly-gl3d.min.js"``.
+
+    Returns
+    -------
+    str
+    """
+    if not _is_local_path(src):
+        raise InputError(f"`src` must be a path on the serving origin; got {src!r}.")
+    start = page.find(_BUNDLE_OPEN)
+    if start < 0:
+        return page
+    end = page.index("</script>", start) + len("</script>")
+    page = page[:start] + f'<script src="{_e(src)}"></script>' + page[end:]
+    return page.replace(_CSP_META.format(_CSP), _CSP_META.format(SERVED_CSP), 1)

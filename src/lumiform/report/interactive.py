@@ -8,29 +8,60 @@
   (x, y and z in mm on the same scale).
 * :func:`profile_plot`: the deviation along x and along y through a defect,
   with the threshold and the defect's extent.
-* :func:`figure_html` turns a figure into a ``<div>`` and an inline script
-  that needs ``plotly.js`` on the page; :func:`plotly_js` is that library
-  (the copy shipped inside the ``plotly`` package), so a page inlines it once
-  and opens with no network.
+* :func:`figure_block` turns a figure into a ``<div>`` and its JSON in a
+  ``<script type="application/json">`` block (data, not code); the page's one
+  loader script, :data:`PLOT_LOADER_JS`, draws every block once plotly.js is
+  there.
+* The library is plotly.js's **gl3d partial bundle** (scatter, the 3D traces:
+  :data:`PLOTLY_BUNDLE`, 1.75 MB minified, 0.56 MB gzipped), shipped with
+  lumiform in ``report/assets/`` as a gzip file. A standalone report embeds
+  that gzip file as base64 (:func:`plotly_bundle_gz`) and the loader unpacks it
+  in the browser (``DecompressionStream``), so a page opens offline at a
+  fraction of the 4.8 MB of the full plotly.js; pages served by
+  ``lumiform serve`` load the same file once from the application and the
+  browser caches it (:func:`plotly_js`).
 
 Arrays go to the page as plotly's base64 typed arrays (``float32``), so a
-250 × 250 surface adds about 0.3 MB; plotly.js itself is about 4.8 MB.
+250 × 250 surface adds about 0.3 MB.
 """
 
 from __future__ import annotations
 
+import functools
+import gzip
+import hashlib
 from collections.abc import Sequence
+from importlib import resources
 from typing import Any
 
 import numpy as np
 import plotly.graph_objects as go
-from plotly.offline import get_plotlyjs
+from plotly.io.json import to_json_plotly
 from plotly.subplots import make_subplots
 
 from lumiform.inspect import Defect
 from lumiform.report.figures import Profile, SurfaceGrid
 
-__all__ = ["PLOTLY_CONFIG", "figure_html", "plotly_js", "profile_plot", "surface_figure"]
+__all__ = [
+    "PLOTLY_BUNDLE",
+    "PLOTLY_CONFIG",
+    "PLOT_LOADER_JS",
+    "figure_block",
+    "figure_json",
+    "plotly_bundle_gz",
+    "plotly_js",
+    "profile_plot",
+    "surface_figure",
+]
+
+#: The plotly.js build lumiform ships (``report/assets/``): the npm package
+#: ``plotly.js-gl3d-dist-min``, its version and the SHA-256 of the minified file.
+PLOTLY_BUNDLE: dict[str, str] = {
+    "package": "plotly.js-gl3d-dist-min",
+    "version": "4.1.1",
+    "file": "plotly-gl3d.min.js",
+    "sha256": "aab04dcd9c103a92b18723f8c837712fe820f325d0bcd2421e415e8124a75b9f",
+}
 
 #: Options of every embedded plot: no plotly logo or link, PNG export kept.
 PLOTLY_CONFIG: dict[str, Any] = {
@@ -43,9 +74,72 @@ PLOTLY_CONFIG: dict[str, Any] = {
 _DIVERGING = "RdBu"
 
 
+@functools.cache
+def plotly_bundle_gz() -> bytes:
+    """The gzip file of the plotly.js bundle shipped with lumiform (:data:`PLOTLY_BUNDLE`).
+
+    Raises
+    ------
+    RuntimeError
+        The file is missing or is not the recorded build (a broken installation).
+    """
+    name = PLOTLY_BUNDLE["file"] + ".gz"
+    try:
+        packed = resources.files("lumiform.report").joinpath("assets", name).read_bytes()
+    except OSError as err:
+        raise RuntimeError(
+            f"lumiform's plotly.js bundle report/assets/{name} is missing ({err}); "
+            "reinstall lumiform."
+        ) from None
+    if hashlib.sha256(gzip.decompress(packed)).hexdigest() != PLOTLY_BUNDLE["sha256"]:
+        raise RuntimeError(
+            f"lumiform's plotly.js bundle report/assets/{name} is not the recorded build "
+            f"{PLOTLY_BUNDLE['package']} {PLOTLY_BUNDLE['version']}; reinstall lumiform."
+        )
+    return packed
+
+
 def plotly_js() -> str:
-    """The plotly.js library (minified) shipped with the ``plotly`` package."""
-    return str(get_plotlyjs())
+    """The plotly.js library of the reports (the minified gl3d partial bundle), as text."""
+    return gzip.decompress(plotly_bundle_gz()).decode("utf-8")
+
+
+#: The page's one script: draws every ``<script type="application/json" data-plot=ID>``
+#: into the element ``ID`` once plotly.js is loaded, unpacking the embedded gzip bundle
+#: (``<script id="lf-plotly-gz">``, base64) when no ``<script src>`` loaded it already.
+PLOT_LOADER_JS = """(function () {
+  "use strict";
+  function say(text) {
+    document.querySelectorAll("script[data-plot]").forEach(function (s) {
+      var div = document.getElementById(s.getAttribute("data-plot"));
+      if (div) { div.textContent = text; div.className += " plot-failed"; }
+    });
+  }
+  function draw() {
+    document.querySelectorAll("script[data-plot]").forEach(function (s) {
+      var fig = JSON.parse(s.textContent);
+      var div = document.getElementById(s.getAttribute("data-plot"));
+      if (div) { window.Plotly.newPlot(div, fig.data, fig.layout, fig.config); }
+    });
+  }
+  if (window.Plotly) { draw(); return; }
+  var packed = document.getElementById("lf-plotly-gz");
+  if (!packed) { say("The plotting library did not load."); return; }
+  if (!("DecompressionStream" in window)) {
+    say("This browser cannot unpack the interactive view (no DecompressionStream); "
+      + "open the report in a current browser.");
+    return;
+  }
+  var text = atob(packed.textContent.replace(/\\s+/g, ""));
+  var bytes = new Uint8Array(text.length);
+  for (var i = 0; i < text.length; i++) { bytes[i] = text.charCodeAt(i); }
+  var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("gzip"));
+  new Response(stream).text().then(function (source) {
+    (0, eval)(source);  // plotly.js sets window.Plotly
+    draw();
+  }).catch(function (err) { say("The interactive view failed to load: " + err); });
+})();
+"""
 
 
 def _f32(a: np.ndarray) -> np.ndarray:
@@ -188,20 +282,40 @@ def profile_plot(pair: Sequence[Profile], *, threshold_mm: float | None = None) 
     return fig
 
 
-def figure_html(fig: go.Figure, div_id: str) -> str:
-    """A ``<div>`` with the figure and its inline script (plotly.js must be on the page).
+_HTML_SAFE = str.maketrans(
+    {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
+)
 
-    Plotly writes the figure as JSON with ``<`` and ``/`` escaped, so no text
-    in it can close the script element.
+
+def figure_json(fig: go.Figure) -> str:
+    """The figure as ``{"data", "layout", "config"}`` JSON, safe inside a ``<script>`` block.
+
+    Plotly's encoder writes the arrays as base64 typed arrays; ``<``, ``>``,
+    ``&`` and the line separators are written as JSON's ``u`` escapes, so no text of
+    the figure can close the element.
+
+    Examples
+    --------
+    >>> fig = go.Figure(go.Scatter(x=[0, 1], y=[1, 2], name="</script>"))
+    >>> text = figure_json(fig)
+    >>> import json
+    >>> "</script>" in text, json.loads(text)["data"][0]["name"]
+    (False, '</script>')
     """
-    return str(
-        fig.to_html(
-            full_html=False,
-            include_plotlyjs=False,
-            include_mathjax=False,
-            config=PLOTLY_CONFIG,
-            div_id=div_id,
-            default_width="100%",
-            default_height=f"{fig.layout.height or 450}px",
-        )
+    plain = fig.to_plotly_json()
+    payload = {"data": plain["data"], "layout": plain["layout"], "config": PLOTLY_CONFIG}
+    return str(to_json_plotly(payload)).translate(_HTML_SAFE)
+
+
+def figure_block(fig: go.Figure, div_id: str) -> str:
+    """The ``<div>`` a figure is drawn into and its JSON block (see :data:`PLOT_LOADER_JS`).
+
+    `div_id` is the element id (letters, digits and ``-`` only).
+    """
+    if not div_id or not all(c.isalnum() or c == "-" for c in div_id):
+        raise ValueError(f"`div_id` must be letters, digits and '-'; got {div_id!r}.")
+    height = int(fig.layout.height or 450)
+    return (
+        f'<div id="{div_id}" class="lf-plot" style="width:100%;height:{height}px"></div>'
+        f'<script type="application/json" data-plot="{div_id}">{figure_json(fig)}</script>'
     )

@@ -19,7 +19,7 @@ the fix; every file is written atomically.
 from __future__ import annotations
 
 from lumiform.store.backends import DEFAULT_STORE, default_store, open_store
-from lumiform.store.export import write_results_csv
+from lumiform.store.export import results_csv_text, write_results_csv
 from lumiform.store.files import (
     read_golden_model,
     read_recipe,
@@ -49,6 +49,7 @@ __all__ = [
     "read_result",
     "reference_for",
     "result_json",
+    "results_csv_text",
     "write_golden_model",
     "write_result",
     "write_results_csv",

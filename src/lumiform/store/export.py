@@ -12,7 +12,7 @@ from typing import Any
 from lumiform.io._atomic import atomic_write_bytes
 from lumiform.store.sql import StoredInspection
 
-__all__ = ["write_results_csv"]
+__all__ = ["results_csv_text", "write_results_csv"]
 
 
 _CSV_FIXED = (
@@ -37,28 +37,14 @@ def _csv_value(value: Any) -> Any:
     return value
 
 
-def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspection], /) -> int:
-    """Write stored inspections as CSV, atomically; returns the number of rows.
-
-    Columns: ``id, time, part_id, recipe_name, recipe_hash, verdict, n_defects,
-    reasons, scan_path, report_path`` and one column per measurement name (in
-    the order they first appear; empty where a row has none or it could not be
-    measured). Floats keep every digit (``repr``); ``reasons`` joins the failed
-    judgements with ``"; "``.
-
-    Raises
-    ------
-    InputError
-        The file cannot be written (nothing is left half-written), or a stored
-        result is damaged.
+def results_csv_text(rows: Iterable[StoredInspection], /) -> tuple[str, int]:
+    """Stored inspections as CSV text (see :func:`write_results_csv`) and the row count.
 
     Examples
     --------
-    >>> import tempfile, pathlib
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     n = write_results_csv(pathlib.Path(d) / "r.csv", [])
-    ...     (pathlib.Path(d) / "r.csv").read_text().strip()
-    'id,time,part_id,recipe_name,recipe_hash,verdict,n_defects,reasons,scan_path,report_path'
+    >>> text, n = results_csv_text([])
+    >>> n, text.split(",")[:3]
+    (0, ['id', 'time', 'part_id'])
     """
     records = []
     names: dict[str, None] = {}
@@ -86,5 +72,32 @@ def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspect
                 *(_csv_value(result.measurements.get(name)) for name in names),
             ]
         )
-    atomic_write_bytes(path, buf.getvalue().encode("utf-8"))
-    return len(records)
+    return buf.getvalue(), len(records)
+
+
+def write_results_csv(path: str | os.PathLike[str], rows: Iterable[StoredInspection], /) -> int:
+    """Write stored inspections as CSV, atomically; returns the number of rows.
+
+    Columns: ``id, time, part_id, recipe_name, recipe_hash, verdict, n_defects,
+    reasons, scan_path, report_path`` and one column per measurement name (in
+    the order they first appear; empty where a row has none or it could not be
+    measured). Floats keep every digit (``repr``); ``reasons`` joins the failed
+    judgements with ``"; "``.
+
+    Raises
+    ------
+    InputError
+        The file cannot be written (nothing is left half-written), or a stored
+        result is damaged.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     n = write_results_csv(pathlib.Path(d) / "r.csv", [])
+    ...     (pathlib.Path(d) / "r.csv").read_text().strip()
+    'id,time,part_id,recipe_name,recipe_hash,verdict,n_defects,reasons,scan_path,report_path'
+    """
+    text, n = results_csv_text(rows)
+    atomic_write_bytes(path, text.encode("utf-8"))
+    return n

@@ -184,8 +184,10 @@ class Store(Protocol):
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        offset: int = 0,
+        newest_first: bool = False,
     ) -> list[StoredInspection]:
-        """Rows matching every given filter, oldest first."""
+        """Rows matching every given filter, oldest first (or newest first)."""
         ...
 
     def count(
@@ -424,10 +426,14 @@ class _SQLStore:
         since: datetime | str | None = None,
         until: datetime | str | None = None,
         limit: int | None = None,
+        offset: int = 0,
+        newest_first: bool = False,
     ) -> list[StoredInspection]:
         """Rows matching every given filter, oldest first.
 
         `since` is inclusive and `until` exclusive; naive datetimes are UTC.
+        `newest_first` reverses the order; `offset` skips that many rows
+        (with `limit`, one page of a long history).
         """
         sql, args = self._select(
             _COLUMNS,
@@ -437,11 +443,15 @@ class _SQLStore:
             since=since,
             until=until,
         )
-        sql += " ORDER BY time, id"
-        if limit is not None:
-            if int(limit) < 0:
-                raise InputError(f"`limit` must be >= 0; got {limit!r}.")
-            sql += f" LIMIT {int(limit)}"
+        sql += " ORDER BY time DESC, id DESC" if newest_first else " ORDER BY time, id"
+        if int(offset) < 0:
+            raise InputError(f"`offset` must be >= 0; got {offset!r}.")
+        if limit is not None and int(limit) < 0:
+            raise InputError(f"`limit` must be >= 0; got {limit!r}.")
+        if limit is not None or int(offset) > 0:  # SQLite needs a LIMIT before OFFSET
+            sql += f" LIMIT {int(limit) if limit is not None else 2**63 - 1}"
+        if int(offset) > 0:
+            sql += f" OFFSET {int(offset)}"
         return [StoredInspection(*r) for r in self._fetch(sql, args)]
 
     def count(

@@ -1,0 +1,294 @@
+"""The HTTP API's request and response bodies (pydantic): what the OpenAPI schema publishes.
+
+Every route of :mod:`~lumiform.station.web.api` declares one of these as its
+``response_model``, so FastAPI checks what it sends against the schema a line
+controller or MES reads from ``/api/openapi.json``; errors are
+:class:`ErrorDetail` (``{"detail": "…"}``) with the status codes of
+:data:`ERRORS`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = [
+    "ERRORS",
+    "AuditEntry",
+    "CalibrationView",
+    "CameraCalibrationReport",
+    "CameraSettings",
+    "Counters",
+    "ErrorDetail",
+    "InspectRequest",
+    "LiveFrame",
+    "NextPartId",
+    "PartSummary",
+    "RecipeInfo",
+    "RecipeVersion",
+    "ResultPage",
+    "RunStart",
+    "RunState",
+    "SessionInfo",
+    "StationSnapshot",
+    "SummaryReport",
+    "Trend",
+]
+
+
+class ErrorDetail(BaseModel):
+    """An error: one sentence naming the problem and the fix."""
+
+    detail: str
+
+
+def _err(text: str) -> dict[str, Any]:
+    return {"model": ErrorDetail, "description": text}
+
+
+#: The error answers every API route may give (besides FastAPI's 422 for a malformed body).
+ERRORS: dict[int | str, dict[str, Any]] = {
+    400: _err("Bad input: a filter, option or file that cannot be used (the message says why)."),
+    401: _err("No valid token (authentication is on beyond 127.0.0.1)."),
+    403: _err("The token's role may not do this, or a cross-site request was refused."),
+    404: _err("No such record or file."),
+    409: _err("The rig is busy (a run or another capture)."),
+    413: _err("The request body is larger than the station accepts."),
+}
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SessionInfo(_Model):
+    """Who the request acts as."""
+
+    role: Literal["operator", "engineer"]
+    who: str = Field(description="role:token-id, as the audit log records it")
+    auth_required: bool
+    csrf_token: str | None = Field(
+        None, description="Send it as X-CSRF-Token with state-changing requests of this session"
+    )
+
+
+class Pictures(_Model):
+    """URLs of a part's pictures."""
+
+    height: str
+    deviation: str | None
+    overlay: str
+
+
+class PartSummary(_Model):
+    """One inspected part, as the pages and the event stream show it."""
+
+    id: int
+    time: str
+    part_id: str
+    verdict: Literal["PASS", "FAIL"]
+    ok: bool
+    reasons: list[str]
+    recipe_name: str
+    recipe_hash: str
+    measurements: dict[str, float | None]
+    n_defects: int
+    pictures: Pictures | None
+    report: str | None
+    timings: dict[str, float] | None = None
+    report_pending: bool | None = None
+    verdict_at: float | None = Field(None, description="Unix time the verdict was reached")
+
+
+class ResultPage(_Model):
+    """One page of the results history, newest first."""
+
+    total: int
+    offset: int
+    limit: int
+    items: list[PartSummary]
+
+
+class Counters(_Model):
+    """Parts since the counters were reset."""
+
+    since: str
+    total: int
+    ok: int
+    ng: int
+    yield_pct: float | None
+
+
+class RunState(_Model):
+    """The run loop."""
+
+    state: Literal["idle", "running", "stopping"]
+    target: int | None
+    done: int
+    started: str | None
+    started_by: str
+    error: str | None
+
+
+class RecipeVersion(_Model):
+    """A recipe version seen in the store (its content hash) and how many parts used it."""
+
+    name: str
+    hash: str
+    parts: int
+    current: bool
+
+
+class RecipeInfo(_Model):
+    """The recipe in use."""
+
+    name: str
+    hash: str
+    file: str
+    description: str
+    measurements: list[dict[str, Any]]
+    defect_rules: list[dict[str, Any]]
+    versions: list[RecipeVersion] = []
+
+
+class StationSnapshot(_Model):
+    """Everything the Run page shows when it opens."""
+
+    run: RunState
+    counters: Counters
+    recent: list[PartSummary]
+    last: PartSummary | None
+    recipe: dict[str, str]
+    next_part_id: str | None
+
+
+class InspectRequest(_Model):
+    """Inspect one part now."""
+
+    part_id: str | None = Field(None, description="The part's id; default the station's counter")
+    part: str | None = Field(None, description="Simulated station only: which library part")
+
+
+class RunStart(_Model):
+    """Start the run loop."""
+
+    count: int | None = Field(None, ge=1, le=1_000_000, description="Parts; default until stopped")
+
+
+class NextPartId(_Model):
+    """The id of the next part (typed or scanned at the station)."""
+
+    part_id: str | None = Field(None, max_length=64)
+
+
+class CapabilityRow(_Model):
+    """One measurement over the selected parts."""
+
+    name: str
+    unit: str
+    n: int
+    n_missing: int
+    mean: float | None
+    std: float | None
+    yield_pct: float
+    lower: float | None
+    upper: float | None
+    cp: float | None
+    cpk: float | None
+    histogram: dict[str, list[float]] | None = None
+
+
+class SummaryReport(_Model):
+    """Yield and capability (Cp, Cpk) of the selected parts, per recipe version."""
+
+    recipe_name: str
+    recipe_hash: str
+    n: int
+    n_pass: int
+    yield_pct: float
+    measurements: list[CapabilityRow]
+    truncated: bool = Field(description="More parts matched than were summarised (see limit)")
+
+
+class Trend(_Model):
+    """One measurement over the selected parts, oldest first."""
+
+    measurement: str
+    unit: str | None
+    ids: list[int]
+    times: list[str]
+    part_ids: list[str]
+    values: list[float | None]
+    verdicts: list[str]
+    lower: float | None
+    upper: float | None
+
+
+class Feedback(_Model):
+    """Exposure and saturation of a live frame (:class:`lumiform.acquire.ExposureFeedback`)."""
+
+    max_level: float
+    mean_level: float
+    p99_level: float
+    full_scale: int
+    saturated_fraction: float
+    exposure_us: float
+    suggested_exposure_us: float
+    status: str
+    text: str
+
+
+class LiveFrame(_Model):
+    """One live frame: the picture (saturated pixels red), its histogram and feedback."""
+
+    image: str = Field(description="data:image/png;base64,…")
+    segment: str
+    width_px: int
+    height_px: int
+    histogram: dict[str, list[float]]
+    feedback: Feedback
+    camera: dict[str, Any]
+    simulated: bool
+
+
+class CameraSettings(_Model):
+    """Exposure and gain of the camera."""
+
+    exposure_us: float | None = Field(None, gt=0)
+    gain_db: float | None = None
+
+
+class CalibrationView(_Model):
+    """One view of a camera calibration and its residual."""
+
+    name: str
+    used: bool
+    rms_px: float | None
+    reason: str
+
+
+class CameraCalibrationReport(_Model):
+    """A camera calibration made from uploaded board photos."""
+
+    rms_px: float
+    views: list[CalibrationView]
+    intrinsics: dict[str, float]
+    distortion: dict[str, float]
+    image_size_px: list[int]
+    board: str
+    file: str = Field(description="Where the calibration was written, in the data folder")
+    residual_plot: str = Field(description="data:image/png;base64,… per-view residuals")
+    report: str
+
+
+class AuditEntry(_Model):
+    """One line of the audit log."""
+
+    time: str
+    who: str
+    client: str
+    action: str
+    target: str
+    outcome: str
+    details: dict[str, Any]
