@@ -88,13 +88,12 @@ def serve(
                 "[bold]Station tokens[/] (shown once; only their hashes are kept in "
                 f"{tokens.path}):",
                 highlight=False,
+                soft_wrap=True,
             )
-            out_console.print(
-                f"  operator  (run, view):           {made['operator']}", highlight=False
-            )
-            out_console.print(
-                f"  engineer  (also teach, calibrate): {made['engineer']}", highlight=False
-            )
+            for role, what in (("operator", "run, view"), ("engineer", "also teach, calibrate")):
+                out_console.print(
+                    f"  {role:<9} ({what}): {made[role]}", highlight=False, soft_wrap=True
+                )
     elif new_tokens:
         raise InputError(
             "`--new-tokens` applies to a station that listens beyond 127.0.0.1 (pass --host)."

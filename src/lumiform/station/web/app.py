@@ -266,6 +266,11 @@ def _install_pages(
     def home() -> RedirectResponse:
         return RedirectResponse("/run", status_code=303)
 
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon(_: Operator) -> Response:  # what browsers ask for on pages without a link
+        icon = assets["favicon.svg"]
+        return Response(icon.body, media_type=icon.media_type, headers={"etag": icon.etag})
+
     @app.get("/run", include_in_schema=False)
     def run_page(request: Request, principal: Operator) -> HTMLResponse:
         return render(request, "run", principal)

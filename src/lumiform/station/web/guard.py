@@ -15,17 +15,18 @@ In order, for every HTTP request (WebSocket connections are refused):
    every request is the local engineer, and a browser's page request gets a
    session (for its CSRF token).
 4. **Cross-site** — a state-changing request (POST, PUT, PATCH, DELETE) whose
-   ``Origin`` is not this server or whose ``Sec-Fetch-Site`` is ``cross-site``
-   / ``same-site`` is refused (403, logged). One that rides on the session
+   ``Sec-Fetch-Site`` is ``cross-site`` / ``same-site`` (browsers set it and
+   pages cannot), or, without that header, whose ``Origin`` is not this server,
+   is refused (403, logged). One that rides on the session
    cookie must carry the session's ``X-CSRF-Token``; one with neither cookie
    nor bearer token (a local program, no authentication) must be
    ``application/json``, which no other site's page can send without asking
    first (CORS, which the station never allows).
 
-Roles are checked by the routes (:func:`lumiform.station.web.app.require`).
-Every response gets ``nosniff``, ``DENY`` framing, ``no-referrer``, a strict
-Content-Security-Policy unless the route set its own, and ``no-store`` unless
-the route set its own caching.
+Roles are checked by the routes (:func:`lumiform.station.web.api.require`).
+Every response gets ``nosniff``, ``DENY`` framing, a ``same-origin`` referrer
+policy, a strict Content-Security-Policy unless the route set its own, and
+``no-store`` unless the route set its own caching.
 """
 
 from __future__ import annotations
@@ -187,7 +188,7 @@ class Guard:
             (b"cache-control", b"no-store"),
             (b"x-content-type-options", b"nosniff"),
             (b"x-frame-options", b"DENY"),
-            (b"referrer-policy", b"no-referrer"),
+            (b"referrer-policy", b"same-origin"),
             (b"content-security-policy", _LOGIN_CSP.encode()),
             *(headers or []),
         ]
@@ -316,7 +317,7 @@ class Guard:
                 out += [
                     (b"x-content-type-options", b"nosniff"),
                     (b"x-frame-options", b"DENY"),
-                    (b"referrer-policy", b"no-referrer"),
+                    (b"referrer-policy", b"same-origin"),
                     (b"cross-origin-opener-policy", b"same-origin"),
                     (b"cross-origin-resource-policy", b"same-origin"),
                 ]
@@ -359,7 +360,9 @@ class Guard:
         if fetch_site is not None and fetch_site not in ("same-origin", "none"):
             return f"a {fetch_site} request (Sec-Fetch-Site)"
         origin = headers.get("origin")
-        if origin is not None:
+        # a browser that says same-origin is believed (it sends "Origin: null" for a form
+        # posted from a page whose referrer policy hides it); without it, Origin decides
+        if origin is not None and fetch_site is None:
             expected = f"{scope.get('scheme', 'http')}://{headers.get('host', '')}".lower()
             if origin.lower() != expected:
                 return f"the request comes from {origin!r}, not from this station"

@@ -50,6 +50,7 @@ window.LF = (function () {
   function events(handlers) {
     const source = new EventSource("/api/events");
     const dot = document.getElementById("connection");
+    if (dot) { dot.hidden = false; }
     source.onopen = function () { if (dot) { dot.className = "conn live"; } };
     source.onerror = function () { if (dot) { dot.className = "conn"; } };
     Object.keys(handlers).forEach(function (kind) {

@@ -21,12 +21,16 @@ window.LFPictures = (function () {
   function box(svg, region, cls, label) {
     const x0 = Math.min(region[0], region[2]), x1 = Math.max(region[0], region[2]);
     const y0 = Math.min(region[1], region[3]), y1 = Math.max(region[1], region[3]);
-    svg.appendChild(svgEl("rect", { x: x0, y: -y1, width: x1 - x0, height: y1 - y0, class: cls }));
+    const rect = svgEl("rect", { x: x0, y: -y1, width: x1 - x0, height: y1 - y0, class: cls });
+    svg.appendChild(rect);
     if (label) {
-      const t = svgEl("text", { x: x0 + 0.5, y: -y1 + 3.2 });
+      const size = svg.viewBox.baseVal.width / 45;  /* about 12 px on a 540 px picture */
+      const t = svgEl("text", { x: x0 + size / 4, y: -y1 - size / 4, "font-size": size,
+        "stroke-width": size / 6 });
       t.textContent = label;
       svg.appendChild(t);
     }
+    return rect;
   }
 
   function outline(svg, overlay) {

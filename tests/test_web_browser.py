@@ -1,0 +1,270 @@
+"""The station's pages in a real browser: Debian's Chromium driven by Playwright.
+
+Playwright drives ``/usr/bin/chromium`` (never a browser of its own) with the
+flags this machine needs (no sandbox as root, no GPU, no background
+networking) and a fresh profile folder. The tests skip without Chromium or
+Playwright, and fail instead when ``LUMIFORM_REQUIRE_BROWSER=1`` (``.ci/run``
+sets it). Screenshots go to a temporary folder, or to ``$LUMIFORM_SCREENSHOTS``.
+
+* Run: four parts on the simulated station; the fourth, the 12.5 mm pyramid,
+  shows NG with its reason, pushed to the page (no reload) within 300 ms of
+  its verdict;
+* Results: filtering by verdict shows exactly the NG parts the API lists; the
+  trend and histogram are drawn;
+* Live: the camera frame, its feedback and histogram;
+* Calibrate: OpenCV's chessboard photos uploaded through the form give the
+  per-view residual table;
+* a standalone report opened from disk unpacks its plotly.js and draws every
+  plot, loading nothing from any network;
+* beyond localhost, a page without a token is refused (401, the sign-in form),
+  a wrong token too, and the operator's token opens the station.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import statistics
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from web_support import live_server, station_config, wait_for
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+REQUIRED = os.environ.get("LUMIFORM_REQUIRE_BROWSER") == "1"
+
+
+def _unavailable(reason: str) -> None:
+    if REQUIRED:
+        pytest.fail(f"LUMIFORM_REQUIRE_BROWSER=1 but {reason}")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    """A Playwright browser context on Debian's Chromium with a fresh profile."""
+    if not Path(CHROMIUM).exists():
+        _unavailable(f"{CHROMIUM} is not installed (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("playwright is not installed (pip install playwright; no browser download)")
+    profile = tempfile.mkdtemp(prefix="lumiform-chromium-")
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            profile,
+            executable_path=CHROMIUM,
+            args=FLAGS,
+            headless=True,
+            viewport={"width": 1400, "height": 1000},
+        )
+        context.set_default_timeout(60_000)
+        try:
+            yield context
+        finally:
+            context.close()
+            shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory):
+    """Where the screenshots go."""
+    folder = os.environ.get("LUMIFORM_SCREENSHOTS")
+    path = Path(folder) if folder else tmp_path_factory.mktemp("screenshots")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with live_server(station_config(tmp_path_factory.mktemp("browser") / "station")) as (url, app):
+        yield url, app
+
+
+def _page(context):
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda err: errors.append(str(err)))
+    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
+    return page, errors
+
+
+@pytest.mark.slow
+def test_run_parts_and_see_ng_with_its_reason(chromium, server, shots):
+    url, _app = server
+    page, errors = _page(chromium)
+    page.goto(f"{url}/run")
+    page.wait_for_function("document.getElementById('connection').className.includes('live')")
+    assert page.inner_text("#verdict") == "—"
+    page.fill("#count", "4")
+    page.click("#start")
+    # four parts: pyramid, pyramid, pyramid, then the 12.5 mm pyramid (the simulated plan)
+    page.wait_for_function("document.querySelectorAll('#strip li').length === 4", timeout=240_000)
+    page.wait_for_function("document.getElementById('run-state').textContent === 'idle'")
+    assert page.inner_text("#verdict") == "NG"
+    assert "ng" in page.get_attribute("#verdict", "class")
+    reasons = page.inner_text("#reasons")
+    assert re.search(r"height: 1\d\.\d+ mm below the lower limit 23\.5 mm", reasons), reasons
+    strip = page.eval_on_selector_all("#strip li", "els => els.map(e => e.className)")
+    assert strip == ["ng", "ok", "ok", "ok"]  # newest first
+    assert page.inner_text("#count-total") == "4" and page.inner_text("#count-ng") == "1"
+    assert page.inner_text("#count-yield") == "75.0 %"
+    page.wait_for_selector("#pic-height img")
+    page.wait_for_selector("#pic-height svg rect.region")
+    shown = page.evaluate("window.lumiformShown")
+    assert len(shown) == 4  # pushed, never reloaded
+    since_verdict = [s["since_verdict_ms"] for s in shown]
+    assert statistics.median(since_verdict) < 300, since_verdict
+    page.screenshot(path=str(shots / "run.png"), full_page=True)
+    # the strip links to the part's page, and from there to its report
+    page.click("#strip li:first-child a")
+    page.wait_for_selector("#judgements")
+    assert page.inner_text("#verdict") == "NG"
+    wait_for(lambda: _reload_has(page, "#report-link"), 120)
+    page.click("#report-link")
+    page.wait_for_selector("#lf-3d .main-svg")  # drawn with the application's plotly.js
+    assert not page.query_selector(".plot-failed")
+    assert errors == []
+
+
+def _reload_has(page, selector: str) -> bool:
+    page.reload()
+    return page.query_selector(selector) is not None
+
+
+@pytest.mark.slow
+def test_filter_results_by_verdict(chromium, server, shots):
+    import httpx2 as httpx
+
+    url, _app = server
+    wait_for(lambda: httpx.get(f"{url}/api/results").json()["total"] >= 4, 240)
+    expected = httpx.get(f"{url}/api/results", params={"verdict": "FAIL"}).json()
+    page, errors = _page(chromium)
+    page.goto(f"{url}/results")
+    page.wait_for_function("document.querySelectorAll('#results-table tbody tr').length > 0")
+    page.wait_for_selector("#trend .main-svg")
+    page.select_option("#f-verdict", "FAIL")
+    page.click("#apply-filters")
+    page.wait_for_function(
+        f"document.getElementById('results-count').dataset.total === '{expected['total']}'"
+    )
+    ids = page.eval_on_selector_all(
+        "#results-table tbody tr", "els => els.map(e => +e.dataset.id)"
+    )
+    assert ids == [i["id"] for i in expected["items"]]
+    verdicts = page.eval_on_selector_all("#results-table tbody td.v-FAIL", "els => els.length")
+    assert verdicts == len(ids) >= 1
+    assert "verdict=FAIL" in page.get_attribute("#export-csv", "href")
+    page.select_option("#f-verdict", "")
+    page.click("#apply-filters")
+    page.wait_for_selector("#histogram .main-svg")
+    page.wait_for_selector("#capability tbody tr")
+    page.screenshot(path=str(shots / "results.png"), full_page=True)
+    assert errors == []
+
+
+def test_live_page_shows_frames_feedback_and_histogram(chromium, server, shots):
+    url, _app = server
+    page, errors = _page(chromium)
+    page.goto(f"{url}/live")
+    page.wait_for_function("document.getElementById('live-image').naturalWidth > 0")
+    page.wait_for_selector("#live-histogram .main-svg")
+    assert page.get_attribute("#live-image", "data-segment") == "all"
+    assert re.match(r"max \d+/4095", page.inner_text("#feedback"))
+    page.select_option("#segment", "2")
+    page.wait_for_function("document.getElementById('live-image').dataset.segment === '2'")
+    assert page.is_visible("#sim-note")
+    page.screenshot(path=str(shots / "live.png"))
+    page.uncheck("#running")
+    assert errors == []
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_calibrate_camera_from_photos_in_the_form(chromium, server, shared_data):
+    url, _app = server
+    photos = sorted(shared_data("calib/opencv_stereo_9x6_left").glob("left*.jpg"))
+    page, errors = _page(chromium)
+    page.goto(f"{url}/calibrate")
+    page.set_input_files("#photos", [str(p) for p in photos])
+    page.click("#calibrate")
+    page.wait_for_selector("#calibration-result:not([hidden])", timeout=180_000)
+    rows = page.eval_on_selector_all("#cal-views tbody tr", "els => els.length")
+    assert rows == len(photos)
+    assert float(page.inner_text("#cal-rms")) < 1.0  # OpenCV's sample: about 0.4 px
+    assert page.inner_text("#cal-file").startswith("calibration/camera-")
+    assert errors == []
+
+
+def test_standalone_report_draws_offline(chromium, tmp_path):
+    """A report written to disk opens from file:// and draws its 3D view and profiles."""
+    import numpy as np
+
+    from lumiform._grid import grid_mm
+    from lumiform.inspect import inspect_heightmap, parse_recipe
+    from lumiform.report.write import write_report
+    from lumiform.sim import render_truth
+    from lumiform.types import HeightMap
+
+    px = (0.5, 0.5)
+    ref = HeightMap(render_truth("pyramid-50", (120, 120), px).height_mm, px)
+    x, y = grid_mm(ref.shape, px)
+    dented = ref.with_z(np.where((x + 12) ** 2 + (y - 5) ** 2 < 9.0, ref.z_mm - 0.1, ref.z_mm))
+    recipe = parse_recipe(
+        'name = "dents"\n[reference]\nheightmap = "golden.tiff"\nalign = false\n'
+        '[[defect_rule]]\nname = "dents"\nthreshold_mm = 0.05\nmax_count = 0\n'
+    )
+    result = inspect_heightmap(dented, recipe, reference=ref)
+    assert result.verdict == "FAIL" and len(result.defects) == 1
+    files = write_report(tmp_path / "report.html", result, heightmap=dented, recipe=recipe)
+    assert files.html.stat().st_size < 2_000_000
+    page, errors = _page(chromium)
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(files.html.as_uri())
+    page.wait_for_selector("#lf-3d .main-svg")
+    page.wait_for_selector("#lf-profile-1 .main-svg")
+    assert page.evaluate("typeof window.Plotly.newPlot") == "function"
+    assert not page.query_selector(".plot-failed")
+    assert all(r.startswith(("file:", "data:", "blob:")) for r in requests), requests
+    assert errors == []
+
+
+def test_pages_refuse_a_browser_without_a_token_beyond_localhost(chromium, tmp_path):
+    from lumiform.station.web.auth import TokenFile
+
+    data = tmp_path / "station"
+    data.mkdir()
+    tokens = TokenFile(data).create()
+    with live_server(station_config(data, auth=True)) as (url, _app):
+        page, _errors = _page(chromium)
+        response = page.goto(f"{url}/run")
+        assert response.status == 401 and page.is_visible("#token")
+        assert page.goto(f"{url}/static/app.js").status == 401
+        assert page.goto(f"{url}/api/results").status == 401
+        page.goto(f"{url}/results")
+        page.fill("#token", "lfo_not-a-token")
+        page.click("#sign-in")
+        assert "not valid" in page.inner_text("#login-message")
+        page.fill("#token", tokens["operator"])
+        page.click("#sign-in")
+        page.wait_for_selector("#results-table")
+        assert page.url.endswith("/results") and page.inner_text("#role") == "operator"
+        page.goto(f"{url}/calibrate")
+        assert page.is_visible("#engineer-only")
+        page.click("#logout")
+        page.wait_for_url(re.compile(r".*/login$"))
+        assert page.goto(f"{url}/run").status == 401
