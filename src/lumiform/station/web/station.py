@@ -250,7 +250,7 @@ class WebStation:
         self.run = RunState()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._reports = ThreadPoolExecutor(1, thread_name_prefix="lumiform-report")
+        self._reports: ThreadPoolExecutor | None = None  # made on first use, again after close
         self._pending_reports: set[int] = set()
         self.counters_since = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
         self._sequence = 0
@@ -291,7 +291,10 @@ class WebStation:
         thread = self._thread
         if thread is not None:
             thread.join(timeout=120)
-        self._reports.shutdown(wait=True)
+        with self._state_lock:
+            reports, self._reports = self._reports, None
+        if reports is not None:
+            reports.shutdown(wait=True)
 
     # ------------------------------------------------------------------ status
 
@@ -502,7 +505,11 @@ class WebStation:
         summary["verdict_at"] = verdict_at
         self.hub.publish("verdict", summary)
         self._pending_reports.add(row_id)
-        self._reports.submit(
+        with self._state_lock:
+            if self._reports is None:
+                self._reports = ThreadPoolExecutor(1, thread_name_prefix="lumiform-report")
+            reports = self._reports
+        reports.submit(
             self._write_report, row_id, report_rel, result, hm, scan.meta if scan else None
         )
         return summary
