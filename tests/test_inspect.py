@@ -450,3 +450,111 @@ def test_recipe_reconstruction_table():
         parse_recipe(base + '[reconstruction]\nmethod = "magic"\n')
     with pytest.raises(InputError, match="near_light"):
         parse_recipe(base + "[reconstruction]\nnear_light = 1\n")
+
+
+# ------------------------------------------------------------------ polygons and lines
+
+
+_SHAPES = """\
+name = "shapes"
+
+[reference]
+heightmap = "golden.tiff"
+align = false
+
+[[measurement]]
+name = "top flatness"
+tool = "flatness"
+max = 0.01
+polygon_mm = [[-4, -4], [4, -4], [0, 4]]
+
+[[measurement]]
+name = "across"
+tool = "profile_height"
+unit = "mm"
+nominal = 25.0
+tol = 0.2
+line_mm = [-35, 0, 35, 0]
+
+[[defect_rule]]
+name = "dents in the triangle"
+threshold_mm = 0.05
+max_count = 0
+polygon_mm = [[-30, -30], [30, -30], [-30, 30]]
+"""
+
+
+def test_polygon_regions_and_profile_lines_against_analytic_maps():
+    # truth: a 10 mm plateau (flat to 1e-12) on a zero base; the pyramid's apex is 25 mm
+    px = (0.25, 0.25)
+    x, y = grid_mm((320, 320), px)
+    plateau = HeightMap(np.where((np.abs(x) < 5) & (np.abs(y) < 5), 10.0, 0.0), px)
+    recipe = parse_recipe(_SHAPES)
+    spec = recipe.measurements[0]
+    assert spec.polygon_mm == ((-4.0, -4.0), (4.0, -4.0), (0.0, 4.0)) and spec.region_mm is None
+    assert recipe.measurements[1].line_mm == (-35.0, 0.0, 35.0, 0.0)
+    flat = inspect_heightmap(plateau, recipe, reference=plateau)
+    assert flat.measurements["top flatness"] == pytest.approx(0.0, abs=1e-9)  # inside the top only
+    wide = _SHAPES.replace("[[-4, -4], [4, -4], [0, 4]]", "[[-6, -6], [6, -6], [0, 6]]")
+    edge = inspect_heightmap(plateau, parse_recipe(wide), reference=plateau)
+    # now it reaches the base: flatness is the peak-to-valley about the least-squares plane,
+    # computed here over the pixels matplotlib's Path finds inside the triangle
+    from matplotlib.path import Path as MplPath
+
+    tri = MplPath([(-6, -6), (6, -6), (0, 6)])
+    pts = np.column_stack([x.ravel(), y.ravel()])
+    sel = tri.contains_points(pts)
+    A = np.column_stack([pts[sel], np.ones(sel.sum())])
+    z = plateau.z_mm.ravel()[sel]
+    residual = z - A @ np.linalg.lstsq(A, z, rcond=None)[0]
+    assert edge.measurements["top flatness"] == pytest.approx(np.ptp(residual), rel=1e-6)
+    pyramid = HeightMap(render_truth("pyramid-50", (320, 320), px).height_mm, px)
+    result = inspect_heightmap(pyramid, recipe, reference=pyramid)
+    assert result.measurements["across"] == pytest.approx(25.0, abs=0.25)  # apex minus base
+    # a defect counts for a polygon rule only with its centroid inside the polygon
+    dent_in = np.where((x + 10) ** 2 + (y + 10) ** 2 < 4, pyramid.z_mm - 0.2, pyramid.z_mm)
+    dent_out = np.where((x - 12) ** 2 + (y - 12) ** 2 < 4, pyramid.z_mm - 0.2, pyramid.z_mm)
+    inside = inspect_heightmap(pyramid.with_z(dent_in), recipe, reference=pyramid)
+    outside = inspect_heightmap(pyramid.with_z(dent_out), recipe, reference=pyramid)
+    rule = "dents in the triangle"
+    assert len(inside.defects) == 1 and len(outside.defects) == 1
+    assert [j.passed for j in inside.judgements if j.name == rule] == [False]
+    assert [j.passed for j in outside.judgements if j.name == rule] == [True]
+    # the shapes are in the canonical form and the hash; recipes without them keep theirs
+    data = recipe.to_dict()
+    assert data["measurement"][0]["polygon_mm"] == [[-4.0, -4.0], [4.0, -4.0], [0.0, 4.0]]
+    assert "polygon_mm" not in parse_recipe(RECIPE).to_dict()["measurement"][0]
+    moved = _SHAPES.replace("[0, 4]]", "[0, 5]]")
+    assert parse_recipe(moved).content_hash != recipe.content_hash
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            ("polygon_mm = [[-4, -4], [4, -4], [0, 4]]", "polygon_mm = [[0, 0], [1, 1]]"),
+            "three or more",
+        ),
+        (
+            ("polygon_mm = [[-4, -4], [4, -4], [0, 4]]", "polygon_mm = [[0, 0], [1, 1], [2, 2]]"),
+            "no area",
+        ),
+        (
+            (
+                "polygon_mm = [[-4, -4], [4, -4], [0, 4]]",
+                'polygon_mm = [[0, 0], [1, "x"], [2, 0]]',
+            ),
+            "corners",
+        ),
+        (("max = 0.01\n", "max = 0.01\nregion_mm = [-1, -1, 1, 1]\n"), "either 'region_mm' or"),
+        (("line_mm = [-35, 0, 35, 0]", "line_mm = [1, 1, 1, 1]"), "zero length"),
+        (("line_mm = [-35, 0, 35, 0]", ""), "needs 'line_mm'"),
+        (('tool = "flatness"', 'tool = "flatness"\nline_mm = [0, 0, 1, 1]'), "takes no line"),
+        (('tool = "profile_height"', 'tool = "height"'), "takes no line"),
+    ],
+)
+def test_polygon_and_line_errors_name_the_key(change, message):
+    old, new = change
+    text = _SHAPES.replace(old, new, 1)
+    assert text != _SHAPES
+    assert message in _error(text)

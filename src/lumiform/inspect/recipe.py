@@ -42,6 +42,8 @@ The format (every key but ``name`` optional)::
     tol_plus = 0.1              # or tol = 0.1 for ±; or min = … / max = …
     tol_minus = 0.1
     region_mm = [-10, -10, 10, 10]   # x0, y0, x1, y1 (tools that take a region)
+    # or polygon_mm = [[x, y], [x, y], [x, y], …]: a polygon of >= 3 corners instead
+    # tool "profile_height" (the profile's peak-to-valley) takes line_mm = [x0, y0, x1, y1]
 
     [[defect_rule]]
     name = "dents"
@@ -52,7 +54,7 @@ The format (every key but ``name`` optional)::
     min_depth_mm = 0.05
     min_volume_mm3 = 0.0
     max_count = 0               # more matching defects than this: FAIL
-    region_mm = [-25, -25, 25, 25]
+    region_mm = [-25, -25, 25, 25]   # or polygon_mm = [[x, y], …] (by the defect's centroid)
 """
 
 from __future__ import annotations
@@ -78,8 +80,9 @@ __all__ = [
 MODALITIES = ("photometric_stereo", "color_ring", "structured_light")
 
 #: Measurement tools by name: ``(unit, needs)`` where ``needs`` is "" or
-#: "region" (region_mm allowed), "regions" (region_mm and reference_region_mm
-#: required) or "reference" (needs a golden reference).
+#: "region" (region_mm or polygon_mm allowed), "regions" (region_mm and
+#: reference_region_mm required), "line" (line_mm required) or "reference"
+#: (needs a golden reference).
 TOOLS: dict[str, tuple[str, str]] = {
     "width": ("mm", ""),
     "length": ("mm", ""),
@@ -95,6 +98,7 @@ TOOLS: dict[str, tuple[str, str]] = {
     "volume_above": ("mm3", ""),
     "volume_below": ("mm3", ""),
     "step_height": ("mm", "regions"),
+    "profile_height": ("mm", "line"),
     "max_deviation": ("mm", "reference"),
     "min_deviation": ("mm", "reference"),
     "rms_deviation": ("mm", "reference"),
@@ -128,6 +132,8 @@ _MEASUREMENT_KEYS = {
     "max",
     "region_mm",
     "reference_region_mm",
+    "polygon_mm",
+    "line_mm",
 }
 _RULE_KEYS = {
     "name",
@@ -139,9 +145,12 @@ _RULE_KEYS = {
     "min_volume_mm3",
     "max_count",
     "region_mm",
+    "polygon_mm",
 }
 
 Region = tuple[float, float, float, float]
+#: A polygon's corners ``((x, y), …)`` in mm, at least three.
+Polygon = tuple[tuple[float, float], ...]
 
 
 @dataclass(frozen=True)
@@ -213,6 +222,8 @@ class MeasurementSpec:
     nominal: float | None = None
     region_mm: Region | None = None
     reference_region_mm: Region | None = None
+    polygon_mm: Polygon | None = None
+    line_mm: Region | None = None
 
 
 @dataclass(frozen=True)
@@ -228,6 +239,7 @@ class DefectRule:
     min_volume_mm3: float = 0.0
     max_count: int = 0
     region_mm: Region | None = None
+    polygon_mm: Polygon | None = None
 
 
 @dataclass(frozen=True)
@@ -291,6 +303,15 @@ class Recipe:
         def num(v: float | None) -> float | None:
             return None if v is None else float(v)
 
+        def shapes(item: Any) -> dict[str, Any]:
+            # only when given, so the hashes of earlier recipes do not change
+            out: dict[str, Any] = {}
+            if getattr(item, "polygon_mm", None) is not None:
+                out["polygon_mm"] = [[float(x), float(y)] for x, y in item.polygon_mm]
+            if getattr(item, "line_mm", None) is not None:
+                out["line_mm"] = region(item.line_mm)
+            return out
+
         ref = self.reference
         # [rig] only when given, so the hashes of earlier recipes do not change
         rig = {} if self.rig is None else {"rig": self.rig.to_dict()}
@@ -328,6 +349,7 @@ class Recipe:
                     "upper": num(m.upper),
                     "region_mm": region(m.region_mm),
                     "reference_region_mm": region(m.reference_region_mm),
+                    **shapes(m),
                 }
                 for m in self.measurements
             ],
@@ -342,6 +364,7 @@ class Recipe:
                     "min_volume_mm3": float(r.min_volume_mm3),
                     "max_count": int(r.max_count),
                     "region_mm": region(r.region_mm),
+                    **shapes(r),
                 }
                 for r in self.defect_rules
             ],

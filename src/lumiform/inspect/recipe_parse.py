@@ -33,6 +33,7 @@ from lumiform.inspect.recipe import (
     TOOLS,
     DefectRule,
     MeasurementSpec,
+    Polygon,
     Recipe,
     ReconstructionSpec,
     ReferenceSpec,
@@ -114,6 +115,54 @@ class _Context:
         if x0 == x1 or y0 == y1:
             raise self.error((*path, key), f"is an empty rectangle; got {value!r}.")
         return (min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1))
+
+    def line(self, table: dict, key: str, path: tuple) -> Region | None:
+        if key not in table:
+            return None
+        value = table[key]
+        if (
+            not isinstance(value, list)
+            or len(value) != 4
+            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)
+            or not all(math.isfinite(float(v)) for v in value)
+        ):
+            raise self.error(
+                (*path, key), f"must be four numbers [x0, y0, x1, y1] in mm; got {value!r}."
+            )
+        x0, y0, x1, y1 = (float(v) for v in value)
+        if x0 == x1 and y0 == y1:
+            raise self.error((*path, key), f"is a line of zero length; got {value!r}.")
+        return (x0, y0, x1, y1)
+
+    def polygon(self, table: dict, key: str, path: tuple) -> Polygon | None:
+        if key not in table:
+            return None
+        value = table[key]
+        ok = isinstance(value, list) and len(value) >= 3
+        points: list[tuple[float, float]] = []
+        for p in value if ok else ():
+            if (
+                not isinstance(p, list)
+                or len(p) != 2
+                or any(isinstance(v, bool) or not isinstance(v, int | float) for v in p)
+                or not all(math.isfinite(float(v)) for v in p)
+            ):
+                ok = False
+                break
+            points.append((float(p[0]), float(p[1])))
+        if not ok:
+            raise self.error(
+                (*path, key),
+                f"must be three or more corners [[x, y], [x, y], [x, y], ...] in mm; "
+                f"got {value!r}.",
+            )
+        area = 0.5 * sum(
+            x0 * y1 - x1 * y0
+            for (x0, y0), (x1, y1) in zip(points, points[1:] + points[:1], strict=True)
+        )
+        if area == 0.0:
+            raise self.error((*path, key), f"encloses no area; got {value!r}.")
+        return tuple(points)
 
     def table(self, data: dict, key: str) -> dict[str, Any] | None:
         if key not in data:
@@ -199,6 +248,18 @@ def _measurement(ctx: _Context, m: dict[str, Any], index: int) -> MeasurementSpe
         raise ctx.error((*path, "nominal"), f"nominal {nominal:g} lies outside [{low}, {high}].")
     region = ctx.region(m, "region_mm", path)
     ref_region = ctx.region(m, "reference_region_mm", path)
+    polygon = ctx.polygon(m, "polygon_mm", path)
+    line = ctx.line(m, "line_mm", path)
+    if polygon is not None and needs != "region":
+        raise ctx.error((*path, "polygon_mm"), f"tool '{tool}' takes no polygon.")
+    if polygon is not None and region is not None:
+        raise ctx.error((*path, "polygon_mm"), "give either 'region_mm' or 'polygon_mm'.")
+    if needs == "line" and line is None:
+        raise ctx.error((*path, "line_mm"), f"tool '{tool}' needs 'line_mm' [x0, y0, x1, y1].")
+    if needs != "line" and line is not None:
+        raise ctx.error(
+            (*path, "line_mm"), f"tool '{tool}' takes no line (only 'profile_height' does)."
+        )
     if needs == "regions" and (region is None or ref_region is None):
         raise ctx.error(
             (*path, "region_mm" if region is None else "reference_region_mm"),
@@ -211,7 +272,7 @@ def _measurement(ctx: _Context, m: dict[str, Any], index: int) -> MeasurementSpe
             (*path, "reference_region_mm"),
             f"tool '{tool}' takes no reference region (only 'step_height' does).",
         )
-    return MeasurementSpec(name, tool, unit, low, high, nominal, region, ref_region)
+    return MeasurementSpec(name, tool, unit, low, high, nominal, region, ref_region, polygon, line)
 
 
 def _rule(ctx: _Context, r: dict[str, Any], index: int) -> DefectRule:
@@ -258,8 +319,15 @@ def _rule(ctx: _Context, r: dict[str, Any], index: int) -> DefectRule:
         min_depth_mm=min_depth,
         min_volume_mm3=ctx.number(r, "min_volume_mm3", path, minimum=0.0) or 0.0,
         max_count=int(count),
-        region_mm=ctx.region(r, "region_mm", path),
+        region_mm=_rule_region(ctx, r, path),
+        polygon_mm=ctx.polygon(r, "polygon_mm", path),
     )
+
+
+def _rule_region(ctx: _Context, r: dict[str, Any], path: tuple) -> Any:
+    if "region_mm" in r and "polygon_mm" in r:
+        raise ctx.error((*path, "polygon_mm"), "give either 'region_mm' or 'polygon_mm'.")
+    return ctx.region(r, "region_mm", path)
 
 
 def _rig(ctx: _Context, data: dict[str, Any]) -> RigSpec | None:

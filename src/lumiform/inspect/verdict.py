@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lumiform._grid import inside_polygon
 from lumiform.errors import InputError
 from lumiform.inspect.compare import Comparison
 from lumiform.inspect.defects import Defect
@@ -28,6 +29,7 @@ from lumiform.measure import (
     areal_step_height,
     crop,
     flatness,
+    line_profile,
     part_dimensions,
     volume,
 )
@@ -176,6 +178,17 @@ class InspectionResult:
             raise InputError(f"the inspection result is malformed: {err!r}.") from None
 
 
+def _polygon_crop(hm: HeightMap, polygon: Sequence[tuple[float, float]]) -> HeightMap:
+    """The map cropped to the polygon's bounding box, NaN outside the polygon."""
+    xs = [p[0] for p in polygon]
+    ys = [p[1] for p in polygon]
+    box = crop(hm, x_mm=(min(xs), max(xs)), y_mm=(min(ys), max(ys)))
+    x, y = box.coordinates_mm()  # centred on the box: back to the map's coordinates
+    cx, cy = box.meta["crop"]["centre_mm"]
+    inside = inside_polygon(x + cx, y + cy, polygon)
+    return box.with_z(np.where(inside, box.z_mm, np.nan))
+
+
 def _region_mask(hm: HeightMap, region: tuple[float, float, float, float]) -> np.ndarray:
     x, y = hm.coordinates_mm()
     x0, y0, x1, y1 = region
@@ -196,6 +209,16 @@ def _measure_one(spec: MeasurementSpec, hm: HeightMap, comparison: Comparison | 
     if spec.region_mm is not None and spec.tool != "step_height":
         x0, y0, x1, y1 = spec.region_mm
         region_hm = crop(hm, x_mm=(x0, x1), y_mm=(y0, y1))
+    if spec.polygon_mm is not None:
+        region_hm = _polygon_crop(hm, spec.polygon_mm)
+    if tool == "profile_height":
+        assert spec.line_mm is not None  # the recipe requires it
+        x0, y0, x1, y1 = spec.line_mm
+        z = line_profile(hm, (x0, y0), (x1, y1)).z_mm
+        z = z[np.isfinite(z)]
+        if z.size < 2:
+            raise InputError(f"measurement {spec.name!r}: no valid height along its line.")
+        return float(z.max() - z.min())
     if tool == "flatness":
         return float(flatness(region_hm).flatness_mm)
     if tool in ("Sa", "Sq", "Sp", "Sv", "Sz", "Ssk", "Sku"):
@@ -279,6 +302,10 @@ def _matches(rule: DefectRule, d: Defect) -> bool:
         x0, y0, x1, y1 = rule.region_mm
         cx, cy = d.centroid_mm
         if not (x0 <= cx <= x1 and y0 <= cy <= y1):
+            return False
+    if rule.polygon_mm is not None:
+        cx, cy = d.centroid_mm
+        if not inside_polygon(np.array(cx), np.array(cy), rule.polygon_mm):
             return False
     return (
         d.area_mm2 >= rule.min_area_mm2

@@ -320,9 +320,26 @@ def _recipe_section(result: InspectionResult, recipe: Recipe | None) -> str:
                 "min volume (mm³)": r.min_volume_mm3,
                 "max count": r.max_count,
                 "region (mm)": None if r.region_mm is None else list(r.region_mm),
+                **(
+                    {}
+                    if r.polygon_mm is None
+                    else {"polygon (mm)": [list(p) for p in r.polygon_mm]}
+                ),
             }
             for r in recipe.defect_rules
         ]
+        shaped = [
+            {
+                "name": m.name,
+                "region (mm)": None if m.region_mm is None else list(m.region_mm),
+                "polygon (mm)": None if m.polygon_mm is None else [list(p) for p in m.polygon_mm],
+                "line (mm)": None if m.line_mm is None else list(m.line_mm),
+            }
+            for m in recipe.measurements
+            if m.region_mm is not None or m.polygon_mm is not None or m.line_mm is not None
+        ]
+        if shaped:
+            info["measurement regions"] = shaped
     return _mapping_html(info)
 
 

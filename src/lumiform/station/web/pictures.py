@@ -105,6 +105,19 @@ def _box(region: Any) -> list[float] | None:
     return None if region is None else [float(v) for v in region]
 
 
+def _shapes(name: str, kind: str, item: Any) -> list[dict[str, Any]]:
+    """The rectangle, polygon or line of a measurement or rule, as the pages draw them."""
+    out: list[dict[str, Any]] = []
+    if item.region_mm is not None:
+        out.append({"name": name, "kind": kind, "region_mm": _box(item.region_mm)})
+    if getattr(item, "polygon_mm", None) is not None:
+        polygon = [[float(x), float(y)] for x, y in item.polygon_mm]
+        out.append({"name": name, "kind": kind, "polygon_mm": polygon})
+    if getattr(item, "line_mm", None) is not None:
+        out.append({"name": name, "kind": kind, "line_mm": _box(item.line_mm)})
+    return out
+
+
 def overlay(
     result: InspectionResult, heightmap: HeightMap, recipe: Recipe | None = None
 ) -> dict[str, Any]:
@@ -135,10 +148,7 @@ def overlay(
     regions: list[dict[str, Any]] = []
     if recipe is not None:
         for m in recipe.measurements:
-            if m.region_mm is not None:
-                regions.append(
-                    {"name": m.name, "kind": "measurement", "region_mm": _box(m.region_mm)}
-                )
+            regions.extend(_shapes(m.name, "measurement", m))
             if m.reference_region_mm is not None:
                 regions.append(
                     {
@@ -148,10 +158,7 @@ def overlay(
                     }
                 )
         for r in recipe.defect_rules:
-            if r.region_mm is not None:
-                regions.append(
-                    {"name": r.name, "kind": "defect_rule", "region_mm": _box(r.region_mm)}
-                )
+            regions.extend(_shapes(r.name, "defect_rule", r))
     return {
         "extent_mm": extent_mm(heightmap.shape, heightmap.pixel_size_mm),
         "defects": defects,

@@ -18,25 +18,49 @@ window.LFPictures = (function () {
     return svg;
   }
 
-  function box(svg, region, cls, label) {
+  function box(svg, region, cls, text) {
     const x0 = Math.min(region[0], region[2]), x1 = Math.max(region[0], region[2]);
     const y0 = Math.min(region[1], region[3]), y1 = Math.max(region[1], region[3]);
     const rect = svgEl("rect", { x: x0, y: -y1, width: x1 - x0, height: y1 - y0, class: cls });
     svg.appendChild(rect);
-    if (label) {
-      const size = svg.viewBox.baseVal.width / 45;  /* about 12 px on a 540 px picture */
-      const t = svgEl("text", { x: x0 + size / 4, y: -y1 - size / 4, "font-size": size,
-        "stroke-width": size / 6 });
-      t.textContent = label;
-      svg.appendChild(t);
-    }
+    if (text) { label(svg, x0, y1, text); }
     return rect;
   }
 
+  function label(svg, x, y, text) {
+    const size = svg.viewBox.baseVal.width / 45;  /* about 12 px on a 540 px picture */
+    const t = svgEl("text", { x: x + size / 4, y: -y - size / 4, "font-size": size,
+      "stroke-width": size / 6 });
+    t.textContent = text;
+    svg.appendChild(t);
+  }
+
+  function polygon(svg, corners, cls, text) {
+    const node = svgEl("polygon", { class: cls,
+      points: corners.map(function (p) { return p[0] + "," + (-p[1]); }).join(" ") });
+    svg.appendChild(node);
+    if (text) {
+      const top = corners.reduce(function (a, b) { return b[1] > a[1] ? b : a; });
+      label(svg, top[0], top[1], text);
+    }
+    return node;
+  }
+
+  function line(svg, ends, cls, text) {
+    const node = svgEl("line", { class: cls, x1: ends[0], y1: -ends[1], x2: ends[2], y2: -ends[3] });
+    svg.appendChild(node);
+    if (text) { label(svg, ends[0], ends[1], text); }
+    return node;
+  }
+
+  function shape(svg, r, cls) {
+    if (r.polygon_mm) { return polygon(svg, r.polygon_mm, cls, r.name); }
+    if (r.line_mm) { return line(svg, r.line_mm, cls + " line", r.name); }
+    return box(svg, r.region_mm, cls, r.name);
+  }
+
   function outline(svg, overlay) {
-    (overlay.regions || []).forEach(function (r) {
-      box(svg, r.region_mm, "region " + r.kind, r.name);
-    });
+    (overlay.regions || []).forEach(function (r) { shape(svg, r, "region " + r.kind); });
     (overlay.defects || []).forEach(function (d) {
       box(svg, d.bbox_mm, "defect" + (d.counted ? "" : " uncounted"), String(d.number));
     });
@@ -68,5 +92,6 @@ window.LFPictures = (function () {
     return null;
   }
 
-  return { show: show, box: box, frame: frame, outline: outline, svgEl: svgEl };
+  return { show: show, box: box, polygon: polygon, line: line, shape: shape, frame: frame,
+    outline: outline, svgEl: svgEl };
 })();
