@@ -411,3 +411,60 @@ def _answers(url: str) -> bool:
     except httpx.HTTPError:
         return False
     return True
+
+
+def test_teach_draft_preview_and_new_version(station):
+    _app, client, data = station
+    kept = client.get("/api/teach/parts").json()
+    assert kept and all(k["pictures"] for k in kept)
+    assert all((data / "maps").glob("*.tiff"))
+    base = client.get("/api/teach/recipe").json()
+    draft = {
+        "measurements": [
+            {
+                "name": "apex flatness",
+                "tool": "flatness",
+                "max": 30.0,
+                "shape": {"kind": "polygon", "points_mm": [[-5, -5], [5, -5], [0, 5]]},
+            },
+            {
+                "name": "across",
+                "tool": "profile_height",
+                "nominal": 25.0,
+                "tol": 2.0,
+                "shape": {"kind": "line", "points_mm": [[-35, 0], [35, 0]]},
+            },
+        ],
+        "limits": [{"name": "height", "nominal": 25.0, "tol": 0.2}],
+        "remove": ["width"],
+    }
+    r = client.post("/api/teach/preview", json={"draft": draft, "limit": 3})
+    assert r.status_code == 200, r.text
+    preview = r.json()
+    assert preview["recipe_hash"] != base["hash"] and "polygon_mm" in preview["recipe_text"]
+    assert len(preview["parts"]) == min(3, len(kept))
+    for row in preview["parts"]:
+        # truth: the pyramid's apex is 25 mm above its base along the line through it (the
+        # 12.5 mm pyramid: half); the tighter height limit fails the test grid's biased height
+        assert row["error"] is None, row["error"]
+        expected = 12.5 if row["measurements"]["height"] < 20 else 25.0
+        assert abs(row["measurements"]["across"] - expected) < 1.0
+        assert "width" not in row["measurements"]
+    # nothing was saved by the preview
+    assert client.get("/api/teach/recipe").json()["hash"] == base["hash"]
+    bad = {**draft, "measurements": [{**draft["measurements"][0], "tool": "height"}]}
+    r = client.post("/api/teach/preview", json={"draft": bad})
+    assert r.status_code == 400 and "a polygon measures with" in r.json()["detail"]
+    r = client.post("/api/recipes", json={"remove": ["no such"]})
+    assert r.status_code == 400 and "no measurement or rule 'no such'" in r.json()["detail"]
+    # saved: a new version, the old one archived by its hash, used by the next part
+    saved = client.post("/api/recipes", json=draft).json()
+    assert saved["previous_hash"] == base["hash"] and saved["hash"] == preview["recipe_hash"]
+    versions = list((data / "recipes" / ".versions").rglob("*.toml"))
+    assert {v.stem for v in versions} >= {base["hash"][7:23], saved["hash"][7:23]}
+    old = next(v for v in versions if v.stem == base["hash"][7:23])
+    assert "width" in old.read_text()  # the old version is kept as it was
+    part = client.post("/api/inspect", json={}).json()
+    assert part["recipe_hash"] == saved["hash"] and "across" in part["measurements"]
+    entry = [e for e in AuditLog(data).tail(20) if e["action"] == "recipe.save"][-1]
+    assert entry["details"] == {"hash": saved["hash"], "previous_hash": base["hash"]}

@@ -176,6 +176,90 @@ def test_filter_results_by_verdict(chromium, server, shots):
     assert errors == []
 
 
+@pytest.mark.slow
+def test_teach_draw_regions_save_and_the_next_part_uses_them(chromium, server, shots):
+    import tomllib
+
+    import httpx2 as httpx
+
+    url, _app = server
+    wait_for(lambda: httpx.get(f"{url}/api/teach/parts").json(), 240)
+    page, errors = _page(chromium)
+    page.goto(f"{url}/teach")
+    page.wait_for_selector("body[data-teach-ready='yes']")
+    picture = page.locator("#pic-height svg")
+
+    def at(x_mm: float, y_mm: float) -> tuple[float, float]:
+        # the picture spans x -40…40 and y 40…-40 mm (200 px of 0.4 mm), where it is now
+        box = picture.bounding_box()
+        x = box["x"] + (x_mm + 40) / 80 * box["width"]
+        return x, box["y"] + (40 - y_mm) / 80 * box["height"]
+
+    # a rectangle: drag from (-10, 6) to (12, -4) mm
+    page.mouse.move(*at(-10, 6))
+    page.mouse.down()
+    page.mouse.move(*at(0, 0), steps=4)
+    page.mouse.move(*at(12, -4), steps=4)
+    page.mouse.up()
+    page.wait_for_selector("#new-region:not([hidden])")
+    page.fill("#new-name", "apex box")
+    page.select_option("#new-tool", "flatness")
+    page.fill("#new-max", "40")
+    page.click("#add-region")
+    # a polygon: three corners, then the first again
+    page.click("#tool-polygon")
+    for corner in ((-30, -30), (-15, -30), (-30, -15)):
+        page.mouse.click(*at(*corner))
+    page.mouse.click(*at(-30, -30))
+    page.wait_for_selector("#new-region:not([hidden])")
+    page.fill("#new-name", "corner")
+    page.select_option("#new-tool", "Sq")
+    page.fill("#new-max", "50")
+    page.click("#add-region")
+    # a line profile across the apex
+    page.click("#tool-line")
+    page.mouse.move(*at(-35, 0))
+    page.mouse.down()
+    page.mouse.move(*at(35, 0), steps=6)
+    page.mouse.up()
+    page.wait_for_selector("#new-region:not([hidden])")
+    page.fill("#new-name", "across")
+    page.fill("#new-nominal", "25")
+    page.fill("#new-tol", "3")
+    page.click("#add-region")
+    assert page.eval_on_selector_all("#draft-list li", "els => els.length") == 3
+    page.click("#preview")
+    try:
+        page.wait_for_selector("#preview-table:not([hidden]) tbody tr", timeout=120_000)
+    except Exception:
+        raise AssertionError(
+            page.inner_text("#toast") + " | " + page.inner_text("#draft-list")
+        ) from None
+    page.screenshot(path=str(shots / "teach.png"), full_page=True)
+    page.click("#save")
+    page.wait_for_selector("#saved[data-hash]")
+    saved = page.get_attribute("#saved", "data-hash")
+    recipe = tomllib.loads(httpx.get(f"{url}/api/teach/recipe").json()["text"])
+    assert httpx.get(f"{url}/api/teach/recipe").json()["hash"] == saved
+    drawn = {m["name"]: m for m in recipe["measurement"]}
+    px = 80 / picture.bounding_box()["width"]  # one screen pixel in mm
+    assert drawn["apex box"]["region_mm"] == pytest.approx([-10, -4, 12, 6], abs=2 * px)
+    assert drawn["across"]["line_mm"] == pytest.approx([-35, 0, 35, 0], abs=2 * px)
+    corners = [c for corner in drawn["corner"]["polygon_mm"] for c in corner]
+    assert corners == pytest.approx([-30, -30, -15, -30, -30, -15], abs=2 * px)
+    # the next part is judged by the new version, and its pictures show the new regions
+    page.goto(f"{url}/run")
+    page.wait_for_function("document.getElementById('connection').className.includes('live')")
+    before = page.evaluate("window.lumiformShown.length")
+    page.click("#inspect-one")
+    page.wait_for_function(f"window.lumiformShown.length > {before}", timeout=240_000)
+    newest = httpx.get(f"{url}/api/results", params={"limit": 1}).json()["items"][0]
+    assert newest["recipe_hash"] == saved and "across" in newest["measurements"]
+    page.wait_for_selector("#pic-height svg polygon.region")
+    page.wait_for_selector("#pic-height svg line.region", state="attached")  # no height: "hidden"
+    assert errors == []
+
+
 def test_live_page_shows_frames_feedback_and_histogram(chromium, server, shots):
     url, _app = server
     page, errors = _page(chromium)

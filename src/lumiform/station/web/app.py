@@ -34,7 +34,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Resp
 
 from lumiform import __version__
 from lumiform.errors import CalibrationError, DeviceError, InputError
-from lumiform.station.web import api, api_setup
+from lumiform.station.web import api, api_setup, api_teach
 from lumiform.station.web.api import Operator, StationDep, client_of
 from lumiform.station.web.audit import AuditLog
 from lumiform.station.web.auth import LoginThrottle, Sessions, TokenFile
@@ -182,6 +182,7 @@ def create_app(config: ServeConfig, *, auth: AuthContext | None = None) -> FastA
     app.state.assets = assets
     app.include_router(api.router)
     app.include_router(api_setup.router)
+    app.include_router(api_teach.router)
     _install_errors(app, templates)
     _install_pages(app, templates, assets)
     app.add_middleware(Guard, context=auth)

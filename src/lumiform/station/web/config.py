@@ -73,6 +73,8 @@ class ServeConfig:
         not loopback. Off is refused for a non-loopback host.
     session_idle_s : float
         A browser session ends after this long without a request.
+    keep_maps : int
+        Height maps of the newest parts kept for teaching and previews.
     sim_rig : lumiform.sim.PhotometricRig, optional
         The simulated station's rig (default
         :data:`lumiform.station.web.station.SIM_RIG`; tests pass a small one).
@@ -89,6 +91,7 @@ class ServeConfig:
     auth: bool | None = None
     session_idle_s: float = 8 * 3600.0
     sim_rig: Any = None
+    keep_maps: int = 60
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
@@ -103,7 +106,7 @@ class ServeConfig:
                 f"authentication cannot be switched off on {self.host!r}: a server that other "
                 "machines reach asks every request for a token. Listen on 127.0.0.1 instead."
             )
-        for name in ("max_upload_bytes", "max_upload_files"):
+        for name in ("max_upload_bytes", "max_upload_files", "keep_maps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"`{name}` must be a whole number >= 1; got {value!r}.")

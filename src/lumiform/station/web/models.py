@@ -25,14 +25,18 @@ __all__ = [
     "LiveFrame",
     "NextPartId",
     "PartSummary",
+    "PreviewReport",
     "RecipeInfo",
     "RecipeVersion",
     "ResultPage",
     "RunStart",
     "RunState",
+    "SavedRecipe",
     "SessionInfo",
     "StationSnapshot",
     "SummaryReport",
+    "TeachDraft",
+    "TeachPart",
     "Trend",
 ]
 
@@ -280,6 +284,108 @@ class CameraCalibrationReport(_Model):
     file: str = Field(description="Where the calibration was written, in the data folder")
     residual_plot: str = Field(description="data:image/png;base64,… per-view residuals")
     report: str
+
+
+class DrawnShape(_Model):
+    """A shape drawn on the reference height map, in mm (x right, y up, 0 at the centre)."""
+
+    kind: Literal["rectangle", "polygon", "line"]
+    points_mm: list[tuple[float, float]] = Field(
+        min_length=2, max_length=200, description="Two corners, the polygon's corners, or the ends"
+    )
+
+
+class _Limits(_Model):
+    nominal: float | None = None
+    tol: float | None = Field(None, ge=0)
+    min: float | None = None
+    max: float | None = None
+
+
+class NewMeasurement(_Limits):
+    """A measurement over a drawn shape."""
+
+    name: str = Field(min_length=1, max_length=80)
+    tool: str = Field(min_length=1, max_length=40, description="A region tool, or profile_height")
+    shape: DrawnShape
+
+
+class NewDefectRule(_Model):
+    """A defect rule over a drawn rectangle or polygon."""
+
+    name: str = Field(min_length=1, max_length=80)
+    shape: DrawnShape
+    kinds: list[Literal["dent", "bump", "crack", "missing"]] | None = None
+    threshold_mm: float | None = Field(None, gt=0)
+    threshold_sigma: float | None = Field(None, gt=0)
+    min_area_mm2: float | None = Field(None, ge=0)
+    min_depth_mm: float | None = Field(None, ge=0)
+    max_count: int = Field(0, ge=0, le=10_000)
+
+
+class LimitEdit(_Limits):
+    """New limits of an existing measurement."""
+
+    name: str = Field(min_length=1, max_length=80)
+
+
+class TeachDraft(_Model):
+    """Changes to the recipe in use: the draft the Teach page previews and saves."""
+
+    measurements: list[NewMeasurement] = Field([], max_length=100)
+    defect_rules: list[NewDefectRule] = Field([], max_length=100)
+    limits: list[LimitEdit] = Field([], max_length=100)
+    remove: list[str] = Field([], max_length=100)
+    name: str | None = Field(None, max_length=120)
+    description: str | None = Field(None, max_length=2000)
+
+
+class PreviewRequest(_Model):
+    """Preview a draft on the newest stored parts (or the ones given)."""
+
+    draft: TeachDraft
+    ids: list[int] | None = Field(None, max_length=50)
+    limit: int = Field(6, ge=1, le=50)
+
+
+class PreviewRow(_Model):
+    """One stored part judged by the draft."""
+
+    id: int
+    part_id: str
+    stored: str
+    verdict: str | None
+    reasons: list[str]
+    measurements: dict[str, float | None]
+    error: str | None
+
+
+class PreviewReport(_Model):
+    """A draft's recipe and how it judges stored parts."""
+
+    recipe_hash: str
+    recipe_text: str
+    parts: list[PreviewRow]
+
+
+class SavedRecipe(_Model):
+    """A recipe version written by the Teach page."""
+
+    name: str
+    hash: str
+    previous_hash: str
+    file: str
+    versions: int
+
+
+class TeachPart(_Model):
+    """A stored part whose height map the station kept (for teaching and previews)."""
+
+    id: int
+    part_id: str
+    time: str
+    verdict: Literal["PASS", "FAIL"]
+    pictures: Pictures | None
 
 
 class AuditEntry(_Model):

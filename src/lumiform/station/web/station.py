@@ -509,6 +509,7 @@ class WebStation:
             if self._reports is None:
                 self._reports = ThreadPoolExecutor(1, thread_name_prefix="lumiform-report")
             reports = self._reports
+        reports.submit(self._keep_map, name, hm)
         reports.submit(
             self._write_report, row_id, report_rel, result, hm, scan.meta if scan else None
         )
@@ -556,6 +557,116 @@ class WebStation:
             self.hub.publish("report", {"id": row_id, "error": str(err)})
         finally:
             self._pending_reports.discard(row_id)
+
+    def _keep_map(self, name: str, hm: Any) -> None:
+        """Keep the part's height map (``maps/<name>.tiff``) for teaching and previews."""
+        from lumiform.io import write_heightmap_tiff
+
+        folder = self.folder.root / "maps"
+        try:
+            write_heightmap_tiff(folder / f"{name}.tiff", hm)
+            kept = sorted(folder.glob("*.tiff"))
+            for old in kept[: max(0, len(kept) - self.config.keep_maps)]:
+                old.unlink(missing_ok=True)
+        except (InputError, OSError):  # a map is a convenience, the record stands
+            pass
+
+    def kept_map(self, row: StoredInspection) -> Path | None:
+        """The kept height map of a stored part, or None (contained in the data folder)."""
+        name = _preview_name(row)
+        if name is None:
+            return None
+        try:
+            return self.folder.path(f"maps/{name}.tiff")
+        except InputError:
+            return None
+
+    def teach_parts(self, limit: int = 50) -> list[tuple[dict[str, Any], Path]]:
+        """The newest stored parts whose height maps are kept, newest first."""
+        with self.store(readonly=True) as store:
+            rows = store.query(newest_first=True, limit=max(limit * 4, 50))
+        out = []
+        for row in rows:
+            path = self.kept_map(row)
+            if path is not None:
+                out.append((part_summary(row, folder=self.folder), path))
+            if len(out) >= limit:
+                break
+        return out
+
+    def recipe_text(self) -> str:
+        """The TOML of the recipe in use."""
+        return self.recipe_path.read_text(encoding="utf-8")
+
+    def draft(self, draft: Any) -> Recipe:
+        """The recipe `draft` makes of the one in use (validated, not saved)."""
+        from lumiform.station.web.teach import compose_recipe
+
+        _text, recipe = compose_recipe(self.recipe_text(), draft, source=str(self.recipe_path))
+        return dataclasses.replace(recipe, base_dir=str(self.recipe_path.parent))
+
+    def save_recipe(self, draft: Any, *, who: str) -> dict[str, Any]:
+        """Write the draft as a new version of the station's recipe; use it from now on.
+
+        The version in use is archived first under its content hash
+        (``recipes/.versions/<stem>/<hash>.toml``, never overwritten); the new
+        text replaces the station's recipe file in the data folder.
+        """
+        from lumiform.io import atomic_write_bytes
+        from lumiform.station.web.teach import compose_recipe
+
+        text, _checked = compose_recipe(self.recipe_text(), draft, source=str(self.recipe_path))
+        with self._rig_lock:  # not while a part is judged by the old version
+            previous = self.recipe
+            archive = self._archive(previous)
+            target = self.recipe_path
+            if not target.is_relative_to(self.folder.root):  # edits stay in the data folder
+                target = self.folder.root / "recipes" / target.name
+                self._copy_reference(previous, target.parent)
+            atomic_write_bytes(target, text.encode("utf-8"))
+            self.recipe_path, self.recipe = self._read(target)
+            self._archive(self.recipe)
+        self.hub.publish("change", {"what": "recipe", "hash": self.recipe.content_hash})
+        return {
+            "name": self.recipe.name,
+            "hash": self.recipe.content_hash,
+            "previous_hash": previous.content_hash,
+            "file": self.folder.relative(target),
+            "versions": len(list(archive.parent.glob("*.toml"))),
+        }
+
+    def _read(self, path: Path) -> tuple[Path, Recipe]:
+        from lumiform.store import read_recipe
+
+        return path, read_recipe(path)
+
+    def _archive(self, recipe: Recipe) -> Path:
+        from lumiform.io import atomic_write_bytes
+
+        stem = Path(self.recipe_path).stem
+        path = (
+            self.folder.root
+            / "recipes"
+            / ".versions"
+            / stem
+            / (recipe.content_hash.split(":", 1)[1][:16] + ".toml")
+        )
+        if not path.exists():
+            atomic_write_bytes(path, Path(recipe.source).read_bytes())
+        return path
+
+    def _copy_reference(self, recipe: Recipe, folder: Path) -> None:
+        import shutil
+
+        spec = recipe.reference
+        name = None if spec is None else (spec.golden_model or spec.heightmap or spec.cad)
+        if name is None or Path(name).is_absolute():
+            return
+        source = Path(recipe.base_dir) / name
+        target = folder / name
+        if source.is_file() and not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
 
     def report_pending(self, row_id: int) -> bool:
         """Whether the report of `row_id` is still being written."""
