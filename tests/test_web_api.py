@@ -415,6 +415,8 @@ def _answers(url: str) -> bool:
 
 def test_teach_draft_preview_and_new_version(station):
     _app, client, data = station
+    for part in ("pyramid-50", "pyramid-50-low"):  # its own parts: xdist may run it alone
+        assert client.post("/api/inspect", json={"part": part}).status_code == 200
     kept = client.get("/api/teach/parts").json()
     assert kept and all(k["pictures"] for k in kept)
     assert all((data / "maps").glob("*.tiff"))

@@ -140,6 +140,23 @@ def test_run_parts_and_see_ng_with_its_reason(chromium, server, shots):
     assert errors == []
 
 
+def _parts(url: str, *, ok: int, ng: int) -> None:
+    """Parts on the server through the API (each test makes its own: xdist may split them)."""
+    import httpx2 as httpx
+
+    for part in ["pyramid-50"] * ok + ["pyramid-50-low"] * ng:
+        r = wait_for(lambda p=part: _try_inspect(url, p), 600)
+        assert r.json()["verdict"] == ("PASS" if part == "pyramid-50" else "FAIL"), r.text
+    assert httpx.get(f"{url}/api/results").json()["total"] >= ok + ng
+
+
+def _try_inspect(url: str, part: str):
+    import httpx2 as httpx
+
+    r = httpx.post(f"{url}/api/inspect", json={"part": part}, timeout=600)
+    return r if r.status_code == 200 else None  # 409 while another test's run has the rig
+
+
 def _reload_has(page, selector: str) -> bool:
     page.reload()
     return page.query_selector(selector) is not None
@@ -150,7 +167,7 @@ def test_filter_results_by_verdict(chromium, server, shots):
     import httpx2 as httpx
 
     url, _app = server
-    wait_for(lambda: httpx.get(f"{url}/api/results").json()["total"] >= 4, 240)
+    _parts(url, ok=2, ng=1)
     expected = httpx.get(f"{url}/api/results", params={"verdict": "FAIL"}).json()
     page, errors = _page(chromium)
     page.goto(f"{url}/results")
@@ -183,7 +200,7 @@ def test_teach_draw_regions_save_and_the_next_part_uses_them(chromium, server, s
     import httpx2 as httpx
 
     url, _app = server
-    wait_for(lambda: httpx.get(f"{url}/api/teach/parts").json(), 240)
+    _parts(url, ok=1, ng=1)
     page, errors = _page(chromium)
     page.goto(f"{url}/teach")
     page.wait_for_selector("body[data-teach-ready='yes']")
