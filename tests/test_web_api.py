@@ -1,9 +1,10 @@
-"""The station server's HTTP API against truth: the simulated rig, analytic parts, OpenCV's photos.
+"""The station server's HTTP API against truth: the simulated line, analytic parts, OpenCV photos.
 
-* one part inspected through the API is the part under the simulated camera:
-  the seed pyramid PASSes at its true size (within the small test grid's bias),
-  the 12.5 mm pyramid FAILs for its height, each with its record, scan,
-  pictures (the map's size and field in mm) and report;
+* parts inspected through the API are the simulated line's parts under the
+  camera: the good ones PASS at the pyramid's true size, the defective one
+  (every third) FAILs for its defects, each recorded with its traceability
+  (serial, operator, calibration hashes), its pictures (the camera's grid and
+  field in mm, the defects outlined) and, for the NG part, its report;
 * results of analytic pyramids of known heights come back through the filters,
   pages, CSV, trend and capability as computed here independently (numpy);
 * the run loop inspects exactly `count` parts and stops after the current one;
@@ -11,7 +12,13 @@
 * the live view's frame is the simulated camera's frame under that segment;
 * camera calibration from OpenCV's own chessboard photos gives the result of
   :func:`lumiform.calibrate.calibrate_camera_from_images` on the same files
-  (itself tested against OpenCV's published calibration) and writes it;
+  (itself tested against OpenCV's published calibration), written with its
+  per-view residuals into the rig file; the light calibration from the
+  chrome sphere finds the simulated ring's directions and replaces the
+  previous one (kept in the history), and the next part carries its hash;
+* teaching from stored good parts makes a golden model and a new recipe
+  version the next part uses; drafts with drawn regions are previewed and
+  saved as new versions (the old ones kept by hash);
 * ``lumiform serve`` prints the tokens once beyond 127.0.0.1 and asks for them.
 """
 
@@ -34,16 +41,18 @@ import cv2
 import numpy as np
 import pytest
 
+from lumiform.acquire import load_rig, open_rig
 from lumiform.inspect import inspect_heightmap, parse_recipe
-from lumiform.sim import render_truth
+from lumiform.sim import RingLight, render_truth
 from lumiform.station.web import create_app
 from lumiform.station.web.audit import AuditLog
 from lumiform.store import open_store
 from lumiform.types import HeightMap
 from web_support import (
-    SMALL_RIG,
+    SMALL,
     TEST_RECIPE,
     browser_client,
+    copy_station,
     free_socket,
     live_server,
     station_config,
@@ -60,66 +69,100 @@ def _png(data: bytes) -> np.ndarray:
 @pytest.fixture(scope="module")
 def station(tmp_path_factory):
     data = tmp_path_factory.mktemp("api") / "station"
-    app = create_app(station_config(data))
+    config = station_config(data)
+    app = create_app(config)
     client = browser_client(app)
-    yield app, client, data
+    yield app, client, data, config
     client.close()
     app.state.station.close()
 
 
-def test_one_part_through_the_api_is_the_part_under_the_camera(station):
-    app, client, data = station
-    good = client.post("/api/inspect", json={"part": "pyramid-50", "part_id": "SN-0001"})
-    assert good.status_code == 200, good.text
-    g = good.json()
-    # truth: the seed pyramid is 50 x 50 x 25 mm; the 0.4 mm test grid biases the height by
-    # up to ~0.8 mm (see web_support), the width by less than a pixel
-    assert g["verdict"] == "PASS" and g["ok"] and g["reasons"] == [] and g["part_id"] == "SN-0001"
-    assert abs(g["measurements"]["height"] - 25.0) < 1.0
-    assert abs(g["measurements"]["width"] - 50.0) < 0.4
-    assert set(g["timings"]) == {"capture", "inspect", "pictures", "store", "cycle"}
-    low = client.post("/api/inspect", json={"part": "pyramid-50-low"}).json()
-    assert low["verdict"] == "FAIL" and not low["ok"]
-    assert abs(low["measurements"]["height"] - 12.5) < 1.0
-    assert (
-        low["reasons"][0].startswith("height: ")
-        and "below the lower limit 23.5 mm" in low["reasons"][0]
-    )
-    assert re.fullmatch(r"P-\d{6}", low["part_id"])  # the station's counter
-    # the record, its scan folder and pictures
-    with open_store(data / "lumiform-results.db") as store:
-        row = store.get(low["id"])
-    assert row.verdict == "FAIL" and row.recipe_hash == parse_recipe(TEST_RECIPE).content_hash
-    assert (data / row.scan_path / "scan.toml").is_file()
-    assert row.result.meta["simulated_part"] == "pyramid-50-low"
-    height = _png(client.get(low["pictures"]["height"]).content)
-    assert height.shape == (200, 200, 3)  # the camera's grid (<= 640 px: not reduced)
-    overlay = client.get(low["pictures"]["overlay"]).json()
-    assert overlay["extent_mm"] == [-40.0, 40.0, -40.0, 40.0]  # 200 px of 0.4 mm
-    assert {(r["name"], r["kind"]) for r in overlay["regions"]} == {
-        ("apex step", "measurement"),
-        ("apex step (reference)", "reference"),
-    }
-    assert low["pictures"]["deviation"] is None  # the recipe has no reference
-    # the report is written off the critical path, then served with the shared library
-    wait_for(lambda: not app.state.station.report_pending(low["id"]))
-    report = client.get(f"/results/{low['id']}/report", headers={"accept": "text/html"})
-    assert report.status_code == 200 and 'id="lf-plotly-gz"' not in report.text
-    assert re.search(
-        r'<script src="/static/plotly-gl3d\.min\.js\?v=[0-9a-f]{12}"></script>', report.text
-    )
-    assert "script-src 'self'" in report.headers["content-security-policy"]
-    on_disk = (data / row.report_path).read_text()
-    assert 'id="lf-plotly-gz"' in on_disk and len(on_disk) > len(report.text) + 700_000
-    page = client.get(f"/results/{low['id']}", headers={"accept": "text/html"})
-    assert page.status_code == 200 and "below the lower limit" in page.text
-    actions = [e["action"] for e in AuditLog(data).tail(50)]
-    assert actions.count("part.inspect") >= 2
-    # bad input: an unknown part, a control character in a part id
-    r = client.post("/api/inspect", json={"part": "teapot"})
-    assert r.status_code == 400 and "pyramid-50" in r.json()["detail"]
-    r = client.post("/api/inspect", json={"part_id": "A\x07B"})
-    assert r.status_code == 400 and "printable" in r.json()["detail"]
+def _three_parts(client) -> list[dict]:
+    """The next three parts of the line: the third of every three is defective."""
+    parts = [client.post("/api/inspect", json={}) for _ in range(3)]
+    assert all(p.status_code == 200 for p in parts), [p.text for p in parts]
+    return [p.json() for p in parts]
+
+
+def test_parts_through_the_api_are_the_lines_parts(tmp_path):
+    config = station_config(tmp_path / "station")
+    app = create_app(config)
+    data = config.data_dir
+    with browser_client(app) as client:
+        first = client.post("/api/inspect", json={"part_id": "LABEL-1"}).json()
+        good, bad = client.post("/api/inspect", json={}).json(), None
+        bad = client.post("/api/inspect", json={}).json()
+        # truth: the simulator's parts SN000001, SN000002 are good, SN000003 carries defects
+        assert first["part_id"] == "LABEL-1" and first["serial"] == "SN000001"
+        assert good["part_id"] == good["serial"] == "SN000002"
+        for part in (first, good):
+            assert part["truth"]["good"] and part["verdict"] == "PASS" and part["ok"]
+            assert part["reasons"] == []
+            # the seed pyramid is 50 x 50 x 25 mm; 0.3 mm pixels: within a pixel, 0.5 mm
+            assert abs(part["measurements"]["height"] - 25.0) < 0.5
+            assert abs(part["measurements"]["width"] - 50.0) < 0.6
+        assert not bad["truth"]["good"] and bad["truth"]["defects"]
+        assert bad["verdict"] == "FAIL" and not bad["ok"]
+        assert bad["reasons"][0].startswith("defects: ") and "beyond the rule" in bad["reasons"][0]
+        assert set(bad["timings"]) >= {
+            "capture_s",
+            "reconstruct_s",
+            "inspect_s",
+            "store_s",
+            "pictures_s",
+            "cycle_s",
+        }
+        assert bad["published"] >= bad["verdict_at"]
+        # the record: the station's traceability
+        with open_store(data / "lumiform-results.db") as store:
+            row = store.get(bad["id"])
+        recipe = app.state.station.recipe
+        assert row.verdict == "FAIL" and row.recipe_hash == recipe.content_hash
+        assert row.serial == "SN000003" and row.operator == "engineer:local"
+        assert set(row.calibration_hashes) == {"lights", "reference_plane"}
+        assert row.run_kind == "production" and row.software_version
+        # pictures: the camera's grid, its field in mm, the defects outlined
+        height = _png(client.get(bad["pictures"]["height"]).content)
+        assert height.shape == (SMALL["height_px"], SMALL["width_px"], 3)
+        overlay = client.get(bad["pictures"]["overlay"]).json()
+        # the calibrated pixel size (chessboard on the base plane: 0.3 mm within 0.2 %)
+        dx, dy = load_rig(config.rig_file).calibration.reference_plane.pixel_size_mm
+        assert dx == pytest.approx(0.3, rel=2e-3) and dy == pytest.approx(0.3, rel=2e-3)
+        w_mm, h_mm = 324 * dx, 242 * dy
+        assert overlay["extent_mm"] == pytest.approx([-w_mm / 2, w_mm / 2, -h_mm / 2, h_mm / 2])
+        counted = [d for d in overlay["defects"] if d["counted"]]
+        assert counted, overlay["defects"]
+        x, y = (
+            float(v)
+            for v in re.search(r"at \((-?[\d.]+), (-?[\d.]+)\) mm", bad["reasons"][0]).groups()
+        )
+        assert any(
+            d["bbox_mm"][0] - 0.5 <= x <= d["bbox_mm"][2] + 0.5
+            and d["bbox_mm"][1] - 0.5 <= y <= d["bbox_mm"][3] + 0.5
+            for d in counted
+        )
+        assert {r["kind"] for r in overlay["regions"]} >= {"measurement", "defect_rule"}
+        assert _png(client.get(bad["pictures"]["deviation"]).content).shape == height.shape
+        # the NG part's report is written off the critical path (report="fail": only NG parts)
+        assert first["report"] is None and bad["report"] == f"/results/{bad['id']}/report"
+        wait_for(lambda: not app.state.station.report_pending(bad["id"]), 120)
+        report = client.get(f"/results/{bad['id']}/report", headers={"accept": "text/html"})
+        assert report.status_code == 200 and 'id="lf-plotly-gz"' not in report.text
+        assert re.search(
+            r'<script src="/static/plotly-gl3d\.min\.js\?v=[0-9a-f]{12}"></script>', report.text
+        )
+        assert "script-src 'self'" in report.headers["content-security-policy"]
+        on_disk = Path(row.report_path).read_text()
+        assert 'id="lf-plotly-gz"' in on_disk and len(on_disk) > len(report.text) + 700_000
+        page = client.get(f"/results/{bad['id']}", headers={"accept": "text/html"})
+        assert page.status_code == 200 and "beyond the rule" in page.text
+        actions = [e["action"] for e in AuditLog(data).tail(50)]
+        assert actions.count("part.inspect") == 3
+        # bad input: a control character in a part id; a field the API does not have
+        r = client.post("/api/inspect", json={"part_id": "A\x07B"})
+        assert r.status_code == 400 and "printable" in r.json()["detail"]
+        assert client.post("/api/inspect", json={"part": "teapot"}).status_code == 422
+    app.state.station.close()
 
 
 T0 = datetime(2026, 3, 2, 8, 0, tzinfo=UTC)
@@ -214,7 +257,7 @@ def test_results_filters_pages_csv_trend_and_capability(history):
         (v1.content_hash, 8),
         (v2.content_hash, 4),
     }
-    assert [v["current"] for v in versions if v["hash"] == v2.content_hash] == [True]
+    assert not any(v["current"] for v in versions)  # the station's own recipe judged none
     # one part's page and its JSON
     detail = client.get(f"/api/results/{fails['items'][0]['id']}").json()
     assert detail["verdict"] == "FAIL" and detail["result"]["format"] == "lumiform.inspection/1"
@@ -222,7 +265,7 @@ def test_results_filters_pages_csv_trend_and_capability(history):
 
 
 def test_run_loop_counts_and_stops_after_the_current_part(station):
-    _app, client, data = station
+    _app, client, data, _config = station
     before = client.get("/api/results").json()["total"]
     r = client.post("/api/run/start", json={"count": 2})
     assert r.status_code == 200 and r.json()["state"] == "running" and r.json()["target"] == 2
@@ -246,7 +289,12 @@ def test_run_loop_counts_and_stops_after_the_current_part(station):
     assert client.get("/api/station").json()["next_part_id"] == "LABEL-77"
     first = client.post("/api/inspect", json={}).json()
     second = client.post("/api/inspect", json={}).json()
-    assert first["part_id"] == "LABEL-77" and second["part_id"] != "LABEL-77"
+    assert first["part_id"] == "LABEL-77" and second["part_id"] == second["serial"]
+    # every part of one run carries its run id
+    with open_store(data / "lumiform-results.db") as store:
+        rows = store.query(newest_first=False)
+    run_ids = [r.run_id for r in rows if r.run_id]
+    assert len(set(run_ids)) == 2 and len(run_ids) == 2 + done
     counters = client.post("/api/counters/reset").json()
     assert counters["total"] == 0 and counters["yield_pct"] is None
     actions = [e["action"] for e in AuditLog(data).tail(200)]
@@ -289,9 +337,10 @@ def test_event_stream_pushes_each_verdict(tmp_path):
         assert [k for k, _ in events] == ["verdict"]
         data = events[0][1]
         assert data["id"] == part["id"] and data["verdict"] == part["verdict"]
-        assert data["published"] - data["verdict_at"] < 0.3  # pictures + record, then pushed
+        # record + pictures, then pushed (benchmarks/station_web.py measures it: a bound here)
+        assert 0 < data["published"] - data["verdict_at"] < 1.0
         arrival = next(t for k, _d, t in got if k == "verdict")
-        assert arrival - data["published"] < 0.3
+        assert arrival - data["published"] < 1.0
         # a reader that reconnects after event 0 gets the kept events it missed
         again: list = []
         ready2 = threading.Event()
@@ -300,23 +349,22 @@ def test_event_stream_pushes_each_verdict(tmp_path):
 
 
 def test_live_frame_is_the_simulated_cameras_frame(station):
-    from lumiform.acquire import SimulatedScene
-
-    _app, client, _data = station
-    scene = SimulatedScene("pyramid-50", rig=SMALL_RIG, seed=0)
-    truth = scene.stack("part")  # what the live rig's camera sees, segment by segment
+    _app, client, _data, config = station
+    # truth: the frames the rig file's simulated camera renders, opened independently
+    truth = open_rig(load_rig(config.rig_file)).camera.scene.stack("part")
     for segment in range(4):
         frame = client.get("/api/live/frame", params={"segment": str(segment)}).json()
         assert frame["segment"] == str(segment) and frame["simulated"]
-        assert (frame["width_px"], frame["height_px"]) == (200, 200)
+        assert (frame["width_px"], frame["height_px"]) == (324, 242)
         assert frame["feedback"]["max_level"] == float(truth[segment].max())
         assert frame["feedback"]["mean_level"] == pytest.approx(float(truth[segment].mean()))
         assert sum(frame["histogram"]["counts"]) == truth[segment].size
         picture = _png(base64.b64decode(frame["image"].split(",", 1)[1]))
         expected = np.round(truth[segment].astype(float) * 255 / 4095).clip(0, 255)
-        np.testing.assert_array_equal(picture[..., 1], expected.astype(np.uint8))
+        saturated = truth[segment] >= 4095  # drawn red
+        np.testing.assert_array_equal(picture[..., 1][~saturated], expected[~saturated])
     tiled = client.get("/api/live/frame", params={"segment": "all"}).json()
-    assert (tiled["width_px"], tiled["height_px"]) == (400, 100)  # 800 x 200, halved to <= 640
+    assert (tiled["width_px"], tiled["height_px"]) == (432, 81)  # 1296 x 242 over 3: <= 640
     r = client.post("/api/live/settings", json={"exposure_us": 5000, "gain_db": 3})
     assert r.status_code == 200 and r.json() == {"exposure_us": 5000.0, "gain_db": 3.0}
     assert client.get("/api/live/frame").json()["camera"]["exposure_us"] == 5000.0
@@ -325,13 +373,48 @@ def test_live_frame_is_the_simulated_cameras_frame(station):
     assert client.get("/api/live/frame", params={"segment": "7"}).status_code == 422
 
 
+def test_light_calibration_into_the_rig_file(tmp_path):
+    config = station_config(tmp_path / "station")
+    app = create_app(config)
+    with browser_client(app) as client:
+        before = load_rig(config.rig_file).calibration.lights
+        r = client.post("/api/calibrate/lights", json={})
+        assert r.status_code == 200, r.text
+        out = r.json()
+        # truth: the simulated ring's four directions; the chrome sphere at 0.3 mm/px finds
+        # each highlight within a pixel (test_station: < 0.5 degrees)
+        truth = RingLight().distant_directions()
+        dirs = np.asarray(out["directions"])
+        angles = np.degrees(np.arccos(np.clip(np.sum(dirs * truth, axis=1), -1, 1)))
+        assert angles.max() < 0.5
+        cfg = load_rig(config.rig_file)
+        assert out["replaced"] and out["kind"] == "lights"
+        np.testing.assert_allclose(cfg.calibration.lights.directions, dirs)
+        kept = [h for h in cfg.history if h.section == "lights"]  # the one replaced, kept
+        assert len(kept) == 1
+        np.testing.assert_allclose(kept[0].values["directions"], before.directions)
+        part = client.post("/api/inspect", json={}).json()  # the station reopened with it
+        with open_store(config.store_location) as store:
+            row = store.get(part["id"])
+        assert row.calibration_hashes["lights"] == out["sha256"]
+        entry = AuditLog(config.data_dir).tail(5)[-2]
+        assert (
+            entry["action"] == "calibrate.lights" and entry["details"]["sha256"] == out["sha256"]
+        )
+        shown = client.get("/api/rig").json()["calibrations"]["calibrations"]
+        assert next(c for c in shown if c["kind"] == "lights")["sha256"] == out["sha256"]
+    app.state.station.close()
+
+
 @pytest.mark.slow
 @pytest.mark.realdata
-def test_camera_calibration_from_uploaded_photos(station, shared_data):
+def test_camera_calibration_from_uploaded_photos(tmp_path, shared_data):
     from lumiform import calibrate
     from lumiform import io as lio
 
-    _app, client, data = station
+    config = station_config(tmp_path / "station")
+    app = create_app(config)
+    client = browser_client(app)
     folder = shared_data("calib/opencv_stereo_9x6_left")
     photos = sorted(folder.glob("left*.jpg"))
     files = [("files", (p.name, p.read_bytes(), "image/jpeg")) for p in photos]
@@ -348,13 +431,20 @@ def test_camera_calibration_from_uploaded_photos(station, shared_data):
     assert report["intrinsics"]["fx"] == pytest.approx(truth.intrinsics.fx, rel=1e-9)
     assert [v["name"] for v in report["views"]] == [p.name for p in photos]
     assert {v["name"] for v in report["views"] if not v["used"]} == set(truth.views_rejected)
-    written = lio.read_camera_calibration(data / report["file"])
-    assert written.intrinsics == truth.intrinsics
+    # written into the rig file with each view's residual; nothing before it: no history
+    written = load_rig(config.rig_file).calibration.camera
+    assert written.fx_px == pytest.approx(truth.intrinsics.fx, rel=1e-12)
+    assert written.k1 == pytest.approx(truth.intrinsics.distortion.k1, rel=1e-12)
+    assert written.view_names == [v.name for v in truth.views]
+    np.testing.assert_allclose(written.view_rms_px, [v.rms_px for v in truth.views], rtol=1e-12)
+    assert report["file"] == str(config.rig_file) and not report["replaced"]
     assert report["residual_plot"].startswith("data:image/png;base64,")
-    entry = AuditLog(data).tail(5)[-1]
-    assert entry["action"] == "calibrate.camera" and entry["target"] == report["file"]
+    entry = AuditLog(config.data_dir).tail(5)[-1]
+    assert entry["action"] == "calibrate.camera" and entry["details"]["sha256"] == report["sha256"]
     r = client.post("/api/calibrate/camera", files=files[:2], data={"board": "9x6"})
     assert r.status_code == 400 and "3" in r.json()["detail"]
+    client.close()
+    app.state.station.close()
 
 
 @pytest.mark.slow
@@ -362,6 +452,7 @@ def test_cli_serve_prints_tokens_once_and_asks_for_them(tmp_path):
     import httpx2 as httpx
 
     data = tmp_path / "station"
+    rig, recipe = copy_station(tmp_path / "files")
     sock = free_socket()
     port = sock.getsockname()[1]
     sock.close()
@@ -377,6 +468,10 @@ def test_cli_serve_prints_tokens_once_and_asks_for_them(tmp_path):
         str(port),
         "--data",
         str(data),
+        "--rig",
+        str(rig),
+        "--recipe",
+        str(recipe),
     ]
     proc = subprocess.Popen(
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
@@ -413,13 +508,16 @@ def _answers(url: str) -> bool:
     return True
 
 
-def test_teach_draft_preview_and_new_version(station):
-    _app, client, data = station
-    for part in ("pyramid-50", "pyramid-50-low"):  # its own parts: xdist may run it alone
-        assert client.post("/api/inspect", json={"part": part}).status_code == 200
+def test_teach_draft_preview_new_versions_and_a_taught_model(tmp_path):
+    config = station_config(tmp_path / "station")
+    data = config.data_dir
+    app = create_app(config)
+    client = browser_client(app)
+    parts = _three_parts(client)
+    wait_for(lambda: len(list((data / "maps").glob("*.tiff"))) == 3)
     kept = client.get("/api/teach/parts").json()
-    assert kept and all(k["pictures"] for k in kept)
-    assert all((data / "maps").glob("*.tiff"))
+    assert [k["id"] for k in kept] == [p["id"] for p in reversed(parts)]
+    assert all(k["pictures"] for k in kept)
     base = client.get("/api/teach/recipe").json()
     draft = {
         "measurements": [
@@ -437,20 +535,19 @@ def test_teach_draft_preview_and_new_version(station):
                 "shape": {"kind": "line", "points_mm": [[-35, 0], [35, 0]]},
             },
         ],
-        "limits": [{"name": "height", "nominal": 25.0, "tol": 0.2}],
+        "limits": [{"name": "height", "nominal": 25.2, "tol": 0.3}],
         "remove": ["width"],
     }
     r = client.post("/api/teach/preview", json={"draft": draft, "limit": 3})
     assert r.status_code == 200, r.text
     preview = r.json()
     assert preview["recipe_hash"] != base["hash"] and "polygon_mm" in preview["recipe_text"]
-    assert len(preview["parts"]) == min(3, len(kept))
+    assert len(preview["parts"]) == 3
     for row in preview["parts"]:
-        # truth: the pyramid's apex is 25 mm above its base along the line through it (the
-        # 12.5 mm pyramid: half); the tighter height limit fails the test grid's biased height
+        # truth: the pyramid's apex is 25 mm above its base along the line through it (placed
+        # within 0.5 mm of the centre; the defects are at most 0.4 mm deep)
         assert row["error"] is None, row["error"]
-        expected = 12.5 if row["measurements"]["height"] < 20 else 25.0
-        assert abs(row["measurements"]["across"] - expected) < 1.0
+        assert abs(row["measurements"]["across"] - 25.0) < 1.0
         assert "width" not in row["measurements"]
     # nothing was saved by the preview
     assert client.get("/api/teach/recipe").json()["hash"] == base["hash"]
@@ -459,14 +556,53 @@ def test_teach_draft_preview_and_new_version(station):
     assert r.status_code == 400 and "a polygon measures with" in r.json()["detail"]
     r = client.post("/api/recipes", json={"remove": ["no such"]})
     assert r.status_code == 400 and "no measurement or rule 'no such'" in r.json()["detail"]
-    # saved: a new version, the old one archived by its hash, used by the next part
+    outside = {
+        "measurements": [
+            {
+                **draft["measurements"][1],
+                "name": "far",
+                "shape": {"kind": "line", "points_mm": [[60, 0], [80, 0]]},
+            }
+        ]
+    }
+    r = client.post("/api/recipes", json=outside)  # the station's recipe check refuses it
+    assert r.status_code == 400 and "far" in r.json()["detail"]
+    assert client.get("/api/teach/recipe").json()["hash"] == base["hash"]
+    # saved: a new version in the data folder, the old one archived by its hash, used next
     saved = client.post("/api/recipes", json=draft).json()
     assert saved["previous_hash"] == base["hash"] and saved["hash"] == preview["recipe_hash"]
-    versions = list((data / "recipes" / ".versions").rglob("*.toml"))
-    assert {v.stem for v in versions} >= {base["hash"][7:23], saved["hash"][7:23]}
-    old = next(v for v in versions if v.stem == base["hash"][7:23])
-    assert "width" in old.read_text()  # the old version is kept as it was
+    assert saved["file"] == "recipes/part.toml"
+    archive = data / "recipes" / ".lumiform-versions" / "part"
+    stems = {v.stem for v in archive.glob("*.toml")}
+    assert stems == {base["hash"][7:23], saved["hash"][7:23]}
+    assert "width" in (archive / f"{base['hash'][7:23]}.toml").read_text()  # kept as it was
     part = client.post("/api/inspect", json={}).json()
     assert part["recipe_hash"] == saved["hash"] and "across" in part["measurements"]
     entry = [e for e in AuditLog(data).tail(20) if e["action"] == "recipe.save"][-1]
     assert entry["details"] == {"hash": saved["hash"], "previous_hash": base["hash"]}
+    # teach from stored good parts: a golden model and a starter recipe, the next version
+    good = [p["id"] for p in parts if p["ok"]] + [part["id"]]
+    assert client.post("/api/teach/model", json={"ids": good[:2]}).status_code == 422
+    r = client.post("/api/teach/model", json={"ids": [*good, 999]})
+    assert r.status_code == 400 and "999" in r.json()["detail"]
+    r = client.post("/api/teach/model", json={"ids": good, "name": "taught in the browser"})
+    assert r.status_code == 200, r.text
+    taught = r.json()
+    assert taught["previous_hash"] == saved["hash"] and taught["parts"] == good
+    assert (data / taught["model"]).is_file() and taught["model"].startswith(
+        "recipes/part.golden-"
+    )
+    proposals = {p["name"]: p for p in taught["proposals"]}
+    # truth: the good parts are the 50 x 50 x 25 mm pyramid
+    assert abs(proposals["height"]["mean"] - 25.0) < 0.5 and proposals["height"]["n"] == 3
+    assert abs(proposals["width"]["mean"] - 50.0) < 0.6
+    nxt = client.post("/api/inspect", json={}).json()
+    assert (
+        nxt["recipe_hash"] == taught["recipe_hash"]
+        and nxt["recipe_name"] == "taught in the browser"
+    )
+    versions = client.get("/api/recipes").json()["archived"]
+    assert {v["hash"] for v in versions} == {base["hash"], saved["hash"], taught["recipe_hash"]}
+    assert [v["hash"] for v in versions if v["current"]] == [taught["recipe_hash"]]
+    client.close()
+    app.state.station.close()

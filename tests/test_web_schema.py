@@ -39,8 +39,8 @@ def station(tmp_path_factory):
     app = create_app(station_config(tmp_path_factory.mktemp("schema") / "station"))
     client = browser_client(app)
     # a few stored parts, so the results operations have something to return
-    for part in ("pyramid-50", "pyramid-50-low"):
-        assert client.post("/api/inspect", json={"part": part}).status_code == 200
+    for _ in range(3):  # the third part of the simulated line is defective
+        assert client.post("/api/inspect", json={}).status_code == 200
     cookie = "; ".join(f"{k}={v}" for k, v in client.cookies.items())
     headers = {
         "host": "127.0.0.1:8080",  # the station listens on loopback (the Host check)
@@ -71,6 +71,8 @@ def test_the_schema_lists_every_api_route(schema, station):
         "/api/rig",
         "/api/live/frame",
         "/api/calibrate/camera",
+        "/api/calibrate/lights",
+        "/api/teach/model",
         "/api/audit",
     } <= paths
     assert all(p.startswith("/api/") for p in paths)
@@ -103,7 +105,7 @@ def test_no_server_errors_and_no_schema_violations(schema, station):
 
         check()
         tested.append(f"{operation.method.upper()} {operation.path}")
-    assert len(tested) >= 19, tested
+    assert len(tested) >= 21, tested
 
 
 def test_the_event_stream_with_an_end_conforms(schema, station):

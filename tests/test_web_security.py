@@ -453,6 +453,12 @@ def test_stored_paths_outside_the_data_folder_are_never_served(local, tmp_path):
                 ]
             )
         ]
+    # a part's pictures folder that is a link out of the data folder
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "height.png").write_bytes(b"\x89PNG secret")
+    (data / "previews").mkdir(exist_ok=True)
+    (data / "previews" / str(ids[0])).symlink_to(outside, target_is_directory=True)
     client = browser_client(app)
     for row_id in ids:
         r = client.get(f"/results/{row_id}/report", headers={"accept": "text/html"})

@@ -1,16 +1,23 @@
 """Helpers of the station web tests: a small simulated station, a test client, a live server.
 
-The simulated station of the tests is the built-in one on a 200 × 200 camera of
-0.4 mm pixels (an 80 × 80 mm field, about a second per part here) with a recipe
-whose tolerances suit that grid: the coarse pixels bias the pyramid's measured
-height by up to ~0.8 mm (25.26–25.55 mm measured for 25 mm), so the height is
-25 ± 1.5 mm; the 12.5 mm pyramid fails it by 11 mm.
+The station of the tests is :class:`lumiform.station.Station` on the simulated
+photometric-stereo rig file at a quarter of the seed camera's resolution
+(324 × 242 px of 0.3 mm over the same 97 × 72 mm field, about half a second
+per part here), calibrated as a user would (chrome sphere; chessboard on the
+base plane and the 25 mm pyramid for the Z scale) and taught from five good
+parts of the simulated production line. It is made once per test process
+(:func:`small_station`, about ten seconds) and copied for each server. The
+line makes every third part defective (SN000003, SN000006, …), which the
+taught defect rule rejects.
 """
 
 from __future__ import annotations
 
 import asyncio
+import atexit
+import shutil
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -25,14 +32,18 @@ pytest.importorskip("jinja2", reason="the web extra (jinja2) is not installed")
 
 from fastapi.testclient import TestClient
 
-from lumiform.sim import OrthographicCamera, PhotometricRig
 from lumiform.station.web import ServeConfig, create_app
 
-SMALL_RIG = PhotometricRig(camera=OrthographicCamera(200, 200, (0.4, 0.4)), supersample=1)
+#: The tests' camera: a quarter of the seed's pixels over the same field.
+SMALL = {"width_px": 324, "height_px": 242, "pixel_size_mm": 0.3}
 
+LOCAL = "http://127.0.0.1:8080"
+
+#: A recipe for analytic pyramids on a 200 × 200 grid of 0.4 mm (stores filled by the tests:
+#: results, benchmarks). The coarse pixels bias the measured height by up to ~0.8 mm.
 TEST_RECIPE = """\
 name = "pyramid-50 (web tests)"
-description = "the seed pyramid on the tests' 200 x 200, 0.4 mm simulated camera"
+description = "the seed pyramid on a 200 x 200, 0.4 mm grid"
 
 [rig]
 modality = "photometric_stereo"
@@ -55,26 +66,53 @@ tool = "width"
 unit = "mm"
 nominal = 50.0
 tol = 1.0
-
-[[measurement]]
-name = "apex step"
-tool = "step_height"
-unit = "mm"
-nominal = 23.0
-tol = 1.5
-region_mm = [-3, -3, 3, 3]
-reference_region_mm = [-38, -38, -30, -30]
 """
 
-LOCAL = "http://127.0.0.1:8080"
+#: The grid of :data:`TEST_RECIPE`.
+TEST_GRID = {"shape": (200, 200), "pixel_size_mm": (0.4, 0.4)}
+
+_MADE: dict[str, Path] = {}
+
+
+def small_station() -> Path:
+    """A folder holding the calibrated small station (``rig.toml``) and its taught recipe.
+
+    Made once per process (a temporary folder removed at exit); copy it
+    before use (:func:`station_config` does).
+    """
+    if "dir" not in _MADE:
+        from lumiform.station import teach_from_rig, write_rig_template
+        from lumiform.station.calibrations import calibrate_lights, calibrate_reference_plane
+
+        folder = Path(tempfile.mkdtemp(prefix="lumiform-web-station-"))
+        atexit.register(shutil.rmtree, folder, True)
+        rig = write_rig_template(folder / "rig.toml", rig_name="web test station", **SMALL)
+        calibrate_lights(rig)
+        calibrate_reference_plane(rig, board="9x6", square_mm=5.0, known_height_mm=25.0)
+        teach_from_rig(rig, folder / "part.toml", count=5, name="pyramid-50 (web tests)")
+        _MADE["dir"] = folder
+    return _MADE["dir"]
+
+
+def copy_station(target: Path) -> tuple[Path, Path]:
+    """Copy the small station's files into `target`; its rig file and recipe."""
+    target.mkdir(parents=True, exist_ok=True)
+    for p in small_station().iterdir():
+        if p.is_file():
+            shutil.copy2(p, target / p.name)
+    return target / "rig.toml", target / "part.toml"
 
 
 def station_config(data: Path, **kwargs: Any) -> ServeConfig:
-    """A station on the small simulated rig with the tests' recipe, data in `data`."""
+    """A server of a copy of the small station (beside `data`), its data folder `data`."""
     data.mkdir(parents=True, exist_ok=True)
-    recipe = data.parent / f"{data.name}-recipe.toml"
-    recipe.write_text(TEST_RECIPE, encoding="utf-8")
-    options: dict[str, Any] = {"recipe_file": recipe, "sim_rig": SMALL_RIG}
+    rig, recipe = copy_station(data.parent / f"{data.name}-station")
+    options: dict[str, Any] = {
+        "rig_file": rig,
+        "recipe_file": recipe,
+        "report": "fail",
+        "report_in_process": True,  # no report process to start per server
+    }
     options.update(kwargs)
     return ServeConfig(data_dir=data, **options)
 

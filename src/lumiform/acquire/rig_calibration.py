@@ -54,7 +54,7 @@ import json
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from lumiform._schema import FileModel, validate_file
 
@@ -113,6 +113,17 @@ class CameraSection(_Section, _Intrinsics):
 
     rms_px: Annotated[float, Field(ge=0)]
     views: Annotated[int, Field(ge=1)] = 1
+    view_names: list[str] = []
+    view_rms_px: list[Annotated[float, Field(ge=0)]] = []
+
+    @model_validator(mode="after")
+    def _per_view(self) -> CameraSection:
+        if len(self.view_names) != len(self.view_rms_px):
+            raise ValueError(
+                f"view_names ({len(self.view_names)}) and view_rms_px "
+                f"({len(self.view_rms_px)}) must list the same views"
+            )
+        return self
 
 
 class ReferencePlaneSection(_Section):

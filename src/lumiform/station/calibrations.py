@@ -369,6 +369,8 @@ def calibrate_camera_into_rig(
         **_intrinsics(calibration.intrinsics),
         "rms_px": calibration.rms_px,
         "views": len(calibration.views),
+        "view_names": [str(v.name) for v in calibration.views],
+        "view_rms_px": [float(v.rms_px) for v in calibration.views],
     }
     board = calibration.board
     method = f"{type(board).__name__} {board.describe()}, {len(calibration.views)} views"

@@ -255,15 +255,40 @@ def _field_mm(recipe: Recipe, reference: Any) -> tuple[float, float] | None:
     return None
 
 
-def _regions(recipe: Recipe) -> list[tuple[str, str, tuple[float, float, float, float]]]:
-    out = []
+Shape = tuple[str, str, tuple[float, float, float, float], tuple[tuple[float, float], ...], bool]
+
+
+def _shape(kind: str, name: str, item: Any) -> list[Shape]:
+    """The rectangle, polygon and line of a measurement or rule: bbox, outline, closed."""
+    out: list[Shape] = []
+    if item.region_mm is not None:
+        x0, y0, x1, y1 = (float(v) for v in item.region_mm)
+        corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+        out.append((kind, name, (x0, y0, x1, y1), corners, True))
+    polygon = getattr(item, "polygon_mm", None)
+    if polygon is not None:
+        points = tuple((float(x), float(y)) for x, y in polygon)
+        xs, ys = [p[0] for p in points], [p[1] for p in points]
+        out.append((kind, name, (min(xs), min(ys), max(xs), max(ys)), points, True))
+    line = getattr(item, "line_mm", None)
+    if line is not None:
+        x0, y0, x1, y1 = (float(v) for v in line)
+        box = (min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1))
+        out.append((kind, name, box, ((x0, y0), (x1, y1)), False))
+    return out
+
+
+def _regions(recipe: Recipe) -> list[Shape]:
+    """Every region of a recipe (rectangles, polygons, profile lines) with its bounding box."""
+    out: list[Shape] = []
     for m in recipe.measurements:
-        for region in (m.region_mm, m.reference_region_mm):
-            if region is not None:
-                out.append(("measurement", m.name, region))
+        out.extend(_shape("measurement", m.name, m))
+        if m.reference_region_mm is not None:
+            x0, y0, x1, y1 = (float(v) for v in m.reference_region_mm)
+            corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+            out.append(("measurement", m.name, (x0, y0, x1, y1), corners, True))
     for r in recipe.defect_rules:
-        if r.region_mm is not None:
-            out.append(("defect rule", r.name, r.region_mm))
+        out.extend(_shape("defect rule", r.name, r))
     return out
 
 
@@ -370,7 +395,7 @@ def check_recipe(
     field = _field_mm(recipe, reference)
     if field is not None:
         half_w, half_h = field[0] / 2, field[1] / 2
-        for kind, name, (x0, y0, x1, y1) in _regions(recipe):
+        for kind, name, (x0, y0, x1, y1), _outline, _closed in _regions(recipe):
             if x1 <= -half_w or x0 >= half_w or y1 <= -half_h or y0 >= half_h:
                 errors.append(
                     f"the region of {kind} {name!r} {[x0, y0, x1, y1]} mm lies outside the "
@@ -413,7 +438,7 @@ def draw_recipe(
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Polygon as MplPolygon
 
     recipe = read_recipe(path)
     reference: Any = None
@@ -437,12 +462,15 @@ def draw_recipe(
     else:
         ax.set_xlim(extent[0], extent[1])
         ax.set_ylim(extent[2], extent[3])
-    for k, (kind, name, (x0, y0, x1, y1)) in enumerate(_regions(recipe)):
+    for k, (kind, name, (x0, _y0, _x1, y1), outline, closed) in enumerate(_regions(recipe)):
         colour = "white" if kind == "measurement" else "magenta"
         style = "-" if kind == "measurement" else "--"
-        ax.add_patch(
-            Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor=colour, linestyle=style)
-        )
+        if closed:
+            ax.add_patch(
+                MplPolygon(outline, closed=True, fill=False, edgecolor=colour, linestyle=style)
+            )
+        else:
+            ax.plot([p[0] for p in outline], [p[1] for p in outline], color=colour, ls=style)
         ax.text(x0, y1, f" {k + 1}. {name}", color=colour, va="bottom", fontsize=8)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")

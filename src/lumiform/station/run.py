@@ -335,6 +335,7 @@ class Station:
         part_id: str | None = None,
         run_id: str = "",
         run_kind: str = "production",
+        on_stored: Callable[[PartRecord, InspectionResult, HeightMap], None] | None = None,
     ) -> PartRecord:
         """Capture, reconstruct, inspect, store and report one part.
 
@@ -349,6 +350,10 @@ class Station:
             Overrides ``part_id_from``.
         run_id, run_kind : str, keyword-only
             Recorded with the part.
+        on_stored : callable, keyword-only, optional
+            ``on_stored(record, result, heightmap)`` once the part is recorded,
+            before its report is queued (``record.timings`` up to the store;
+            ``cycle_s`` so far): the web UI pushes the verdict from here.
         """
         t0 = time.perf_counter()
         if self._line is not None:
@@ -400,27 +405,31 @@ class Station:
             station=station,
         )
         t4 = time.perf_counter()
-        if report_path is not None:
-            self._queue_report(report_path, result, hm, dict(scan.meta), pid)
-        t5 = time.perf_counter()
-        timings = {
-            **timings,
-            "store_s": round(t4 - t3, 4),
-            "report_s": round(t5 - t4, 4),
-            "cycle_s": round(t5 - t0, 4),
-        }
-        return PartRecord(
+        record = PartRecord(
             index=index,
             part_id=pid,
             serial=serial,
             verdict=result.verdict,
             reasons=tuple(result.reasons),
             measurements=dict(result.measurements),
-            timings=timings,
+            timings={**timings, "store_s": round(t4 - t3, 4), "cycle_s": round(t4 - t0, 4)},
             row_id=row_id,
             report=report_path,
             truth=None if instance is None else instance.describe(),
         )
+        if on_stored is not None:
+            on_stored(record, result, hm)
+        t5 = time.perf_counter()
+        if report_path is not None:
+            self._queue_report(report_path, result, hm, dict(scan.meta), pid)
+        t6 = time.perf_counter()
+        timings = {
+            **timings,
+            "store_s": round(t4 - t3, 4),
+            "report_s": round(t6 - t5, 4),
+            "cycle_s": round(t6 - t0, 4),
+        }
+        return replace(record, timings=timings)
 
     # ------------------------------------------------------------------ reports
 

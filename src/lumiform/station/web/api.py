@@ -114,8 +114,9 @@ def rig_status(station: StationDep, _: Operator) -> dict[str, Any]:
 
 @router.get("/recipes", response_model=models.RecipeInfo, tags=["recipes"])
 def recipes(station: StationDep, _: Operator) -> dict[str, Any]:
-    """The recipe in use, and every recipe version (content hash) found in the store."""
+    """The recipe in use, its archived versions, and every version (hash) the store holds."""
     info = station.recipe_info()
+    info["archived"] = station.recipe_versions()
     with station.store() as store:
         rows = _recipe_versions(store)
     info["versions"] = [
@@ -142,7 +143,7 @@ def inspect_now(
     body: models.InspectRequest, request: Request, station: StationDep, principal: Operator
 ) -> dict[str, Any]:
     """Capture, inspect and record one part now; its verdict is also pushed as an event."""
-    summary = station.inspect_part(part_id=body.part_id, part=body.part, who=principal.who)
+    summary = station.inspect_part(part_id=body.part_id, who=principal.who)
     _audit(request, principal, "part.inspect", summary["part_id"], id=summary["id"])
     return summary
 
@@ -392,15 +393,12 @@ def result_picture(
     _: Operator,
 ) -> Response:
     """A part's height or deviation picture, or the outlines drawn over them (JSON, mm)."""
-    from lumiform.station.web.station import _preview_name
+    from lumiform.station.web.station import preview_dir
 
     with station.store(readonly=True) as store:
         row = _row(store, row_id)
-    folder = _preview_name(row)
-    if folder is None:
-        raise HTTPException(404, f"inspection {row_id} has no pictures.")
     try:
-        data = station.folder.read_bytes(f"previews/{folder}/{name}", max_bytes=64 << 20)
+        data = station.folder.read_bytes(f"{preview_dir(row.id)}/{name}", max_bytes=64 << 20)
     except InputError:
         raise HTTPException(404, f"inspection {row_id} has no {name}.") from None
     return Response(

@@ -11,11 +11,18 @@
   the simulated scene, so the picture does not change with them.
 * ``POST /api/calibrate/camera`` — chessboard photos uploaded (multipart,
   ``files``), calibrated with :func:`lumiform.calibrate.calibrate_camera_from_images`:
-  the per-view residuals, the intrinsics, the written calibration file
-  (``calibration/camera-<time>.toml`` in the data folder) and its residual
-  plot. Engineer, audited. Each file is checked by its first bytes (PNG,
-  JPEG, TIFF, BMP), its size and its pixel count before it is decoded; the
-  upload's own file names are shown, never used as paths.
+  the per-view residuals, the intrinsics and the residual plot; the result is
+  written into the rig file's ``[calibration.camera]`` with the per-view
+  residuals (:func:`lumiform.station.calibrate_camera_into_rig`: atomically,
+  the previous calibration kept in ``[[history]]``) and the station is opened
+  again with it. Engineer, audited.
+* ``POST /api/calibrate/lights`` — the light directions from the chrome
+  sphere captured by the rig (:func:`lumiform.station.calibrate_lights`), into
+  ``[calibration.lights]`` the same way. Engineer, audited.
+
+Each uploaded file is checked by its first bytes (PNG, JPEG, TIFF, BMP), its
+size and its pixel count before it is decoded; the upload's own file names
+are shown, never used as paths.
 """
 
 from __future__ import annotations
@@ -23,7 +30,6 @@ from __future__ import annotations
 import base64
 import secrets
 import shutil
-from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -236,12 +242,19 @@ async def calibrate_camera(
         cal = await anyio.to_thread.run_sync(run)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    rel = f"calibration/camera-{stamp}.toml"
-    target = station.folder.root / rel
-    lio.write_camera_calibration(target, cal)
-    plot = target.with_suffix(".png")
-    lio.write_calibration_residual_plot(plot, cal)
+    from lumiform.station import calibrate_camera_into_rig
+
+    with station.calibrating() as rig_file:
+        outcome = calibrate_camera_into_rig(rig_file, cal, source=", ".join(names))
+    written = station.calibrated(outcome)
+    plot_dir = station.folder.root / "uploads" / secrets.token_hex(8)
+    plot_dir.mkdir(parents=True)
+    try:
+        plot = plot_dir / "residuals.png"
+        lio.write_calibration_residual_plot(plot, cal)
+        plot_uri = "data:image/png;base64," + base64.b64encode(plot.read_bytes()).decode()
+    finally:
+        shutil.rmtree(plot_dir, ignore_errors=True)
     views = [
         {"name": v.name, "used": True, "rms_px": v.rms_px, "reason": ""} for v in cal.views
     ] + [
@@ -256,10 +269,14 @@ async def calibrate_camera(
         "calibrate.camera",
         who=principal.who,
         client=client_of(request),
-        target=rel,
-        details={"rms_px": cal.rms_px, "views_used": len(cal.views), "views": len(names)},
+        target=written["rig_file"],
+        details={
+            "rms_px": cal.rms_px,
+            "views_used": len(cal.views),
+            "views": len(names),
+            "sha256": outcome.sha256,
+        },
     )
-    station.hub.publish("change", {"what": "calibration", "file": rel})
     return {
         "rms_px": cal.rms_px,
         "views": views,
@@ -267,7 +284,39 @@ async def calibrate_camera(
         "distortion": {"k1": lens.k1, "k2": lens.k2, "p1": lens.p1, "p2": lens.p2, "k3": lens.k3},
         "image_size_px": [cam.width_px, cam.height_px],
         "board": cal.board.describe(),
-        "file": rel,
-        "residual_plot": "data:image/png;base64," + base64.b64encode(plot.read_bytes()).decode(),
+        "file": written["rig_file"],
+        "sha256": outcome.sha256,
+        "replaced": outcome.replaced,
+        "residual_plot": plot_uri,
         "report": calibrate.calibration_report(cal),
+    }
+
+
+@router.post("/calibrate/lights", response_model=models.LightCalibrationReport, tags=["setup"])
+def calibrate_lights(request: Request, station: StationDep, principal: Engineer) -> dict[str, Any]:
+    """Calibrate the light directions from the chrome sphere, captured by the rig.
+
+    The sphere is put under the camera (the simulated rig presents it; a real
+    rig needs the command line, which asks for it); the directions go into
+    the rig file's ``[calibration.lights]``, the previous ones to its history.
+    """
+    from lumiform.station import calibrate_lights as into_rig
+
+    with station.calibrating() as rig_file:
+        outcome = into_rig(rig_file)
+    written = station.calibrated(outcome)
+    dirs = np.asarray(outcome.values["directions"], dtype=float)
+    station.audit.record(
+        "calibrate.lights",
+        who=principal.who,
+        client=client_of(request),
+        target=written["rig_file"],
+        details={"sha256": outcome.sha256, "circle_rms_px": outcome.values["circle_rms_px"]},
+    )
+    return {
+        **written,
+        "directions": dirs.tolist(),
+        "circle_rms_px": float(outcome.values["circle_rms_px"]),
+        "elevation_deg": np.degrees(np.arcsin(np.clip(dirs[:, 2], -1, 1))).tolist(),
+        "azimuth_deg": np.degrees(np.arctan2(dirs[:, 1], dirs[:, 0])).tolist(),
     }

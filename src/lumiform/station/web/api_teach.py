@@ -2,6 +2,9 @@
 
 * ``GET /api/teach/parts`` — the newest parts whose height maps the station
   kept (for picking good parts and for previews);
+* ``POST /api/teach/model`` — teach the part from stored good parts
+  (:func:`lumiform.station.teach` on their kept height maps): the golden
+  model and a starter recipe, a new version the next part uses (engineer);
 * ``GET /api/teach/recipe`` — the recipe in use as TOML, with its hash;
 * ``POST /api/teach/preview`` — a draft (regions drawn on the reference,
   limits, removals) judged against stored parts, nothing saved;
@@ -33,6 +36,27 @@ def teach_parts(
         {k: s[k] for k in ("id", "part_id", "time", "verdict", "pictures")}
         for s, _path in station.teach_parts(limit)
     ]
+
+
+@router.post("/teach/model", response_model=models.TaughtRecipe, tags=["teach"])
+def teach_model(
+    body: models.TeachRequest, request: Request, station: StationDep, principal: Engineer
+) -> dict[str, Any]:
+    """Build the golden model and a starter recipe from stored good parts; use it from now on."""
+    taught = station.teach_model(body.ids, name=body.name, sigma=body.sigma, who=principal.who)
+    station.audit.record(
+        "recipe.teach",
+        who=principal.who,
+        client=client_of(request),
+        target=taught["recipe"],
+        details={
+            "hash": taught["recipe_hash"],
+            "previous_hash": taught["previous_hash"],
+            "model_sha256": taught["model_sha256"],
+            "parts": taught["parts"],
+        },
+    )
+    return taught
 
 
 @router.get("/teach/recipe", tags=["teach"])

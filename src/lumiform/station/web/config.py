@@ -75,9 +75,14 @@ class ServeConfig:
         A browser session ends after this long without a request.
     keep_maps : int
         Height maps of the newest parts kept for teaching and previews.
-    sim_rig : lumiform.sim.PhotometricRig, optional
-        The simulated station's rig (default
-        :data:`lumiform.station.web.station.SIM_RIG`; tests pass a small one).
+    report : {"all", "fail", "none"}
+        Which parts get an HTML report (:class:`lumiform.station.Station`).
+    report_in_process : bool
+        Write reports in the server's process (tests), not a separate one.
+    seed : int
+        Seed of the simulated production line.
+    progress : callable, optional
+        Called with a line per step while the built-in station is made.
     """
 
     data_dir: Path
@@ -90,8 +95,11 @@ class ServeConfig:
     max_upload_files: int = 60
     auth: bool | None = None
     session_idle_s: float = 8 * 3600.0
-    sim_rig: Any = None
     keep_maps: int = 60
+    report: str = "all"
+    report_in_process: bool = False
+    seed: int = 0
+    progress: Any = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
@@ -112,6 +120,8 @@ class ServeConfig:
                 raise InputError(f"`{name}` must be a whole number >= 1; got {value!r}.")
         if not self.session_idle_s > 0:
             raise InputError(f"`session_idle_s` must be > 0; got {self.session_idle_s!r}.")
+        if self.report not in ("all", "fail", "none"):
+            raise InputError(f"`report` must be one of all, fail, none; got {self.report!r}.")
         for name in ("rig_file", "recipe_file"):
             value = getattr(self, name)
             if value is not None:

@@ -91,6 +91,9 @@ class PartSummary(_Model):
     id: int
     time: str
     part_id: str
+    serial: str | None = None
+    operator: str | None = None
+    run_id: str | None = None
     verdict: Literal["PASS", "FAIL"]
     ok: bool
     reasons: list[str]
@@ -103,6 +106,10 @@ class PartSummary(_Model):
     timings: dict[str, float] | None = None
     report_pending: bool | None = None
     verdict_at: float | None = Field(None, description="Unix time the verdict was reached")
+    published: float | None = Field(None, description="Unix time the verdict was pushed")
+    truth: dict[str, Any] | None = Field(
+        None, description="Simulated line only: the part's placement and defects"
+    )
 
 
 class ResultPage(_Model):
@@ -133,6 +140,7 @@ class RunState(_Model):
     started: str | None
     started_by: str
     error: str | None
+    run_id: str | None = None
 
 
 class RecipeVersion(_Model):
@@ -142,6 +150,15 @@ class RecipeVersion(_Model):
     hash: str
     parts: int
     current: bool
+
+
+class ArchivedVersion(_Model):
+    """A version of the recipe kept in its archive (never overwritten)."""
+
+    hash: str
+    saved_utc: str
+    current: bool
+    file: str
 
 
 class RecipeInfo(_Model):
@@ -154,6 +171,7 @@ class RecipeInfo(_Model):
     measurements: list[dict[str, Any]]
     defect_rules: list[dict[str, Any]]
     versions: list[RecipeVersion] = []
+    archived: list[ArchivedVersion] = []
 
 
 class StationSnapshot(_Model):
@@ -170,8 +188,9 @@ class StationSnapshot(_Model):
 class InspectRequest(_Model):
     """Inspect one part now."""
 
-    part_id: str | None = Field(None, description="The part's id; default the station's counter")
-    part: str | None = Field(None, description="Simulated station only: which library part")
+    part_id: str | None = Field(
+        None, description="The part's id; default the id typed at the station, else its own"
+    )
 
 
 class RunStart(_Model):
@@ -281,7 +300,9 @@ class CameraCalibrationReport(_Model):
     distortion: dict[str, float]
     image_size_px: list[int]
     board: str
-    file: str = Field(description="Where the calibration was written, in the data folder")
+    file: str = Field(description="The rig file it was written into ([calibration.camera])")
+    sha256: str = Field(description="The calibration's hash, as scans and records carry it")
+    replaced: bool = Field(description="An earlier camera calibration went to the history")
     residual_plot: str = Field(description="data:image/png;base64,… per-view residuals")
     report: str
 
@@ -376,6 +397,61 @@ class SavedRecipe(_Model):
     previous_hash: str
     file: str
     versions: int
+
+
+class TeachRequest(_Model):
+    """Teach the part from stored good parts (their kept height maps)."""
+
+    ids: list[int] = Field(..., min_length=3, max_length=100, description="Stored parts' ids")
+    name: str | None = Field(None, max_length=100, description="The recipe's name")
+    sigma: float = Field(6.0, gt=0, le=50, description="Tolerances: ± sigma standard deviations")
+
+
+class Proposal(_Model):
+    """One measurement proposed by teaching."""
+
+    name: str
+    tool: str
+    unit: str
+    n: int
+    mean: float
+    sigma: float
+    tolerance: float
+    basis: str
+    region: str | None = None
+
+
+class TaughtRecipe(_Model):
+    """What teaching wrote: the starter recipe (a new version) and its golden model."""
+
+    recipe: str
+    model: str
+    recipe_hash: str
+    model_sha256: str
+    previous_hash: str | None
+    proposals: list[Proposal]
+    rule: dict[str, Any]
+    regions: dict[str, list[float]]
+    parts: list[int]
+
+
+class CalibrationWritten(_Model):
+    """A calibration written into the rig file (the previous one kept in its history)."""
+
+    kind: str
+    sha256: str
+    method: str
+    replaced: bool
+    rig_file: str
+
+
+class LightCalibrationReport(CalibrationWritten):
+    """Light directions from the chrome sphere."""
+
+    directions: list[list[float]]
+    circle_rms_px: float
+    elevation_deg: list[float]
+    azimuth_deg: list[float]
 
 
 class TeachPart(_Model):

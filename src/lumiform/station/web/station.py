@@ -1,126 +1,78 @@
-"""The station behind the web pages: its rig, recipe, results store, run loop and live view.
+"""The station behind the web pages: :class:`lumiform.station.Station`, a run loop, live view.
 
-:class:`WebStation` is what the routes call. It inspects a part the way
-``lumiform inspect`` does — capture a scan on the rig, write it to the data
-folder, :func:`lumiform.pipeline.inspect_source` — then records the result in
-the results store, writes the part's pictures (:mod:`.pictures`) and pushes the
-verdict to the event stream before the report (HTML) is written off the
-critical path.
+:class:`WebStation` is what the routes call. It holds one
+:class:`lumiform.station.Station` — the rig file with its calibrations, the
+recipe (its versions kept by :mod:`lumiform.station.recipes`), the results
+store — and drives it exactly as ``lumiform run`` does: each part is
+:meth:`Station.run_part <lumiform.station.Station.run_part>` (capture with
+the rig's calibrations, reconstruct, inspect, record with its traceability,
+report off the critical path). The web adds what a page needs around it:
 
-With no rig file the station is the **simulated station**: the simulated
-photometric-stereo rig at :data:`SIM_RIG` (an 80 × 80 mm field at 0.2 mm per
-pixel, a third of the seed camera's pixels, so a part takes seconds on two
-cores), the built-in recipe :data:`SIM_RECIPE` for the seed's 50 × 50 × 25 mm
-pyramid, and a mix of parts: every fourth is the 12.5 mm pyramid, which the
-recipe rejects for its height (``height: 12.5 mm below the lower limit``).
+* once a part is recorded (:meth:`~lumiform.station.Station.run_part`'s
+  ``on_stored``), its height and deviation pictures and their outlines
+  (:mod:`.pictures`) are written and its verdict is pushed to the event
+  stream; the height map is kept (``maps/<id>.tiff``) for teaching and
+  previews, off the critical path;
+* a run loop (Start/Stop, a count or until stopped, the next part's id typed
+  at the station) in which every part is one ``run_part``;
+* teaching (:mod:`lumiform.station.teach`: golden model and starter recipe
+  from stored good parts), recipe drafts saved as new versions
+  (:func:`lumiform.station.archive_recipe`), calibrations written into the
+  rig file (:mod:`lumiform.station.calibrations`), after which the station
+  is opened again.
 
-The run loop here is a thin adapter — start, stop after the current part,
-count — so the pages work before the station package's production loop
-(``lumiform run``) is wired in; it calls the same :meth:`WebStation.inspect_part`
-a single inspection does.
+The :class:`~lumiform.station.Station` lives on one worker thread (its
+results store is an SQLite connection of that thread); every capture goes
+through it, one at a time. With no rig file and no recipe the station is
+the built-in simulated one (:func:`lumiform.station.builtin_station`, made,
+calibrated and taught in ``<data>/station`` on first start).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import re
+import shutil
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from lumiform.errors import InputError, LumiformError
 from lumiform.inspect import InspectionResult, Recipe
-from lumiform.sim import OrthographicCamera, PhotometricRig
 from lumiform.station.web.audit import AuditLog
 from lumiform.station.web.config import ServeConfig
 from lumiform.station.web.events import EventHub
 from lumiform.station.web.paths import DataFolder
 from lumiform.store import StoredInspection, open_store
 from lumiform.store.sql import Store
+from lumiform.types import HeightMap
 
 __all__ = [
-    "SIM_PARTS",
-    "SIM_RECIPE",
-    "SIM_RIG",
+    "BUILTIN_DIR",
+    "RECENT",
+    "RunState",
     "StationBusyError",
     "WebStation",
+    "check_part_id",
     "part_summary",
-    "sim_recipe",
 ]
 
-#: The simulated station's rig: 400 × 400 pixels of 0.2 mm (an 80 × 80 mm field).
-SIM_RIG = PhotometricRig(camera=OrthographicCamera(400, 400, (0.2, 0.2)), supersample=2)
-
-#: Library parts the simulated station puts under the camera, in turn.
-SIM_PARTS = ("pyramid-50", "pyramid-50", "pyramid-50", "pyramid-50-low")
-
-_SIM_RECIPE = """\
-name = "pyramid-50 (simulated station)"
-description = "lumiform serve's built-in station: the seed's 50 x 50 x 25 mm pyramid"
-
-[rig]
-modality = "photometric_stereo"
-pixel_size_mm = [{dx}, {dy}]
-resolution_px = [{width}, {height}]
-
-[level]
-method = "plane"
-
-[[measurement]]
-name = "height"
-tool = "height"
-unit = "mm"
-nominal = 25.0
-tol = 0.25
-
-[[measurement]]
-name = "width"
-tool = "width"
-unit = "mm"
-nominal = 50.0
-tol = 0.5
-
-[[measurement]]
-name = "length"
-tool = "length"
-unit = "mm"
-nominal = 50.0
-tol = 0.5
-
-[[measurement]]
-name = "apex step"
-tool = "step_height"
-unit = "mm"
-nominal = 23.0
-tol = 0.3
-region_mm = [-3, -3, 3, 3]
-reference_region_mm = [-38, -38, -30, -30]
-"""
-
-
-def sim_recipe(rig: PhotometricRig = SIM_RIG) -> str:
-    """The simulated station's built-in recipe (TOML) for the simulated rig `rig`."""
-    cam = rig.camera
-    dx, dy = cam.pixel_size_mm
-    return _SIM_RECIPE.format(dx=dx, dy=dy, width=cam.width_px, height=cam.height_px)
-
-
-#: The built-in recipe of :data:`SIM_RIG`.
-SIM_RECIPE = sim_recipe()
-
-#: Where the built-in recipe is written in the data folder.
-SIM_RECIPE_FILE = "recipes/simulated-pyramid-50.toml"
+#: Where the built-in simulated station is made in the data folder.
+BUILTIN_DIR = "station"
 
 #: Parts kept for the Run page's strip.
 RECENT = 20
+
+_T = TypeVar("_T")
 
 
 class StationBusyError(LumiformError):
@@ -152,46 +104,9 @@ def check_part_id(part_id: str) -> str:
     return text
 
 
-def part_summary(row: StoredInspection, *, folder: DataFolder | None = None) -> dict[str, Any]:
-    """What the pages and the event stream show of a stored part.
-
-    ``id``, ``time``, ``part_id``, ``verdict``, ``ok`` (PASS), ``reasons``,
-    ``recipe_name``, ``recipe_hash``, ``measurements``, ``n_defects``, the
-    ``pictures`` URLs (None when the part has none) and its ``report`` URL.
-    """
-    payload = row.payload
-    judgements = payload.get("judgements", [])
-    reasons = [f"{j['name']}: {j['reason']}" for j in judgements if not j.get("passed", True)]
-    pictures = None
-    name = _preview_name(row)
-    if folder is not None and name is not None:
-        try:
-            folder.path(f"previews/{name}/height.png")
-        except InputError:
-            pictures = None
-        else:
-            base = f"/api/results/{row.id}/pictures"
-            has_dev = _exists(folder, f"previews/{name}/deviation.png")
-            pictures = {
-                "height": f"{base}/height.png",
-                "deviation": f"{base}/deviation.png" if has_dev else None,
-                "overlay": f"{base}/overlay.json",
-            }
-    return {
-        "id": row.id,
-        "time": row.time,
-        "part_id": row.part_id,
-        "verdict": row.verdict,
-        "ok": row.verdict == "PASS",
-        "reasons": reasons,
-        "recipe_name": row.recipe_name,
-        "recipe_hash": row.recipe_hash,
-        "measurements": payload.get("measurements", {}),
-        "n_defects": len(payload.get("defects", [])),
-        "pictures": pictures,
-        "report": f"/results/{row.id}/report" if row.report_path else None,
-        "timings": payload.get("meta", {}).get("station_timings_s"),
-    }
+def preview_dir(row_id: int) -> str:
+    """The pictures folder of a stored part, relative to the data folder."""
+    return f"previews/{int(row_id)}"
 
 
 def _exists(folder: DataFolder, relative: str) -> bool:
@@ -202,12 +117,45 @@ def _exists(folder: DataFolder, relative: str) -> bool:
     return True
 
 
-def _preview_name(row: StoredInspection) -> str | None:
-    """The pictures folder of a row: its scan folder's name (``scans/<name>``)."""
-    if not row.scan_path:
-        return None
-    name = Path(row.scan_path).name
-    return name if name and safe_name(name) == name else None
+def part_summary(row: StoredInspection, *, folder: DataFolder | None = None) -> dict[str, Any]:
+    """What the pages and the event stream show of a stored part.
+
+    ``id``, ``time``, ``part_id``, ``serial``, ``verdict``, ``ok`` (PASS),
+    ``reasons``, ``recipe_name``, ``recipe_hash``, ``measurements``,
+    ``n_defects``, the ``pictures`` URLs (None when the part has none), its
+    ``report`` URL and the station's ``timings`` (seconds).
+    """
+    payload = row.payload
+    judgements = payload.get("judgements", [])
+    reasons = [f"{j['name']}: {j['reason']}" for j in judgements if not j.get("passed", True)]
+    pictures = None
+    if folder is not None and _exists(folder, f"{preview_dir(row.id)}/height.png"):
+        base = f"/api/results/{row.id}/pictures"
+        has_dev = _exists(folder, f"{preview_dir(row.id)}/deviation.png")
+        pictures = {
+            "height": f"{base}/height.png",
+            "deviation": f"{base}/deviation.png" if has_dev else None,
+            "overlay": f"{base}/overlay.json",
+        }
+    timings = row.timing
+    return {
+        "id": row.id,
+        "time": row.time,
+        "part_id": row.part_id,
+        "serial": row.serial,
+        "operator": row.operator,
+        "run_id": row.run_id,
+        "verdict": row.verdict,
+        "ok": row.verdict == "PASS",
+        "reasons": reasons,
+        "recipe_name": row.recipe_name,
+        "recipe_hash": row.recipe_hash,
+        "measurements": payload.get("measurements", {}),
+        "n_defects": len(payload.get("defects", [])),
+        "pictures": pictures,
+        "report": f"/results/{row.id}/report" if row.report_path else None,
+        "timings": dict(timings) if timings else None,
+    }
 
 
 @dataclass
@@ -220,10 +168,34 @@ class RunState:
     started: str | None = None
     started_by: str = ""
     error: str | None = None
+    run_id: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return dict(self.__dict__)
+
+
+def _quiet(_: str) -> None:
+    return None
+
+
+def _station_files(config: ServeConfig, folder: DataFolder) -> tuple[Path, Path]:
+    """The rig file and recipe of the station (the built-in one made on first use)."""
+    if config.rig_file is not None and config.recipe_file is not None:
+        return config.rig_file, config.recipe_file
+    if config.rig_file is not None:
+        raise InputError(
+            "a station with a rig file needs a recipe: pass --recipe part.toml "
+            f"(`lumiform teach --rig {config.rig_file} --out part.toml` makes one)."
+        )
+    if config.recipe_file is not None:
+        raise InputError(
+            "a recipe needs the rig it was made for: pass --rig rig.toml too "
+            "(or neither, for the built-in simulated station)."
+        )
+    from lumiform.station import builtin_station
+
+    return builtin_station(folder.root / BUILTIN_DIR, progress=config.progress or _quiet)
 
 
 class WebStation:
@@ -235,111 +207,139 @@ class WebStation:
         Prepared (:meth:`ServeConfig.prepare`).
     hub : EventHub
     audit : AuditLog
+
+    Raises
+    ------
+    InputError
+        A rig without a recipe (or the reverse); whatever
+        :class:`lumiform.station.Station` refuses (a missing calibration, a
+        recipe for another rig, a model not matching its hash).
     """
 
     def __init__(self, config: ServeConfig, *, hub: EventHub, audit: AuditLog) -> None:
+        from lumiform.acquire import load_rig
+
         self.config = config
         self.folder = DataFolder(config.data_dir)
         self.hub = hub
         self.audit = audit
-        self.simulated = config.rig_file is None
-        self.sim_rig: PhotometricRig = config.sim_rig if config.sim_rig is not None else SIM_RIG
-        self._rig_lock = threading.Lock()  # one capture at a time: there is one rig
+        self.rig_file, self.recipe_path = _station_files(config, self.folder)
+        self.simulated = load_rig(self.rig_file).camera.get("backend") == "simulated"
+        self._worker = ThreadPoolExecutor(1, thread_name_prefix="lumiform-station")
+        self._aux: ThreadPoolExecutor | None = None  # kept maps, made on first use
+        self._busy = threading.Lock()  # the rig: one part, run or live frame at a time
         self._state_lock = threading.Lock()
-        self.recipe_path, self.recipe = self._load_recipe()
         self.run = RunState()
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._reports: ThreadPoolExecutor | None = None  # made on first use, again after close
-        self._pending_reports: set[int] = set()
+        self._loop_future: Any = None
         self.counters_since = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-        self._sequence = 0
-        self._live_rig: Any = None
-        with self.store() as store:  # create it, and check it is a results store
-            self._sequence = store.count()
         self.next_part_id: str | None = None
+        self._live_rig: Any = None
+        self._station: Any = None
+        self.warnings: list[str] = []
+        try:
+            self._call(self._open)
+        except BaseException:
+            self._worker.shutdown(wait=False)
+            raise
 
-    # ------------------------------------------------------------------ set-up
+    # ------------------------------------------------------------------ the Station
 
-    def _load_recipe(self) -> tuple[Path, Recipe]:
-        from lumiform.store import read_recipe
+    def _call(self, fn: Callable[..., _T], /, *args: Any, **kwargs: Any) -> _T:
+        """Run `fn` on the station's worker thread and wait for it."""
+        return self._worker.submit(fn, *args, **kwargs).result()
 
-        if self.config.recipe_file is not None:
-            return self.config.recipe_file, read_recipe(self.config.recipe_file)
-        if not self.simulated:
-            raise InputError(
-                "a station with a rig file needs a recipe: pass --recipe part.toml "
-                "(`lumiform teach` makes one from good parts)."
-            )
-        path = self.folder.root / SIM_RECIPE_FILE
-        text = sim_recipe(self.sim_rig)
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            from lumiform.io import atomic_write_bytes
+    def _open(self) -> None:
+        """(worker) Open the :class:`lumiform.station.Station` on the current files."""
+        from lumiform.station import Station
 
-            atomic_write_bytes(path, text.encode("utf-8"))
-        return path, read_recipe(path)
+        if self._station is not None:
+            self._station.close()
+            self._station = None
+        self._station = Station(
+            rig=self.rig_file,
+            recipe=self.recipe_path,
+            store=self.config.store_location,
+            out=self.folder.root,
+            part_id_from="serial" if self.simulated else "counter",
+            report=self.config.report,
+            seed=self.config.seed,
+            report_in_process=self.config.report_in_process,
+        )
+        self.recipe: Recipe = self._station.recipe
+        self.warnings = list(self._station.warnings)
+
+    def _reopen(self) -> None:
+        """Open the station again (a new recipe version, a new calibration); rig held."""
+        self._call(self._open)
+        self._live_rig = None
 
     @contextlib.contextmanager
     def store(self, *, readonly: bool = False) -> Iterator[Store]:
-        """The results store, opened for one use."""
+        """The results store, opened for one use (any thread)."""
         with open_store(self.config.store_location, readonly=readonly) as store:
             yield store
 
     def close(self) -> None:
-        """Stop the run loop and finish the reports being written."""
+        """Stop the run loop, finish the reports being written, close the station."""
         self._stop.set()
-        thread = self._thread
-        if thread is not None:
-            thread.join(timeout=120)
+        future = self._loop_future
+        if future is not None:
+            with contextlib.suppress(Exception):
+                future.result(timeout=300)
         with self._state_lock:
-            reports, self._reports = self._reports, None
-        if reports is not None:
-            reports.shutdown(wait=True)
+            aux, self._aux = self._aux, None
+        if aux is not None:
+            aux.shutdown(wait=True)
+        if self._station is not None:
+            with contextlib.suppress(Exception):
+                self._call(self._station.close)
+        self._worker.shutdown(wait=True)
 
     # ------------------------------------------------------------------ status
 
     def rig_status(self) -> dict[str, Any]:
-        """What the rig is: name, modality, camera, lights, calibrations (for ``/api/rig``)."""
-        if self.simulated:
-            cam = self.sim_rig.camera
-            return {
-                "name": "simulated station",
-                "simulated": True,
-                "source": None,
-                "modality": "photometric_stereo",
-                "camera": {
-                    "model": "simulated orthographic",
-                    "resolution_px": [cam.width_px, cam.height_px],
-                    "pixel_size_mm": list(cam.pixel_size_mm),
-                    "bit_depth": cam.bit_depth,
-                },
-                "lights": {"kind": "segmented_ring", "n_segments": self.sim_rig.ring.n_segments},
-                "parts": list(SIM_PARTS),
-                "busy": self._rig_lock.locked(),
-            }
+        """The rig and its calibrations (``/api/rig``): name, modality, camera, lights, busy."""
         from lumiform.acquire import load_rig
+        from lumiform.station import rig_status
 
-        assert self.config.rig_file is not None
-        config = load_rig(self.config.rig_file)
+        config = load_rig(self.rig_file)
+        status = rig_status(config)
         return {
-            "name": str(config.rig.get("name", "") or self.config.rig_file.stem),
-            "simulated": False,
-            "source": str(self.config.rig_file),
-            "modality": str(config.rig.get("modality", "photometric_stereo")),
+            "name": str(config.rig.get("name", "") or self.rig_file.stem),
+            "simulated": self.simulated,
+            "source": self._shown(self.rig_file),
+            "modality": config.modality,
             "camera": dict(config.camera),
             "lights": dict(config.light),
-            "busy": self._rig_lock.locked(),
+            "calibrations": status.to_dict(),
+            "ready": status.ready,
+            "problems": status.problems,
+            "warnings": list(self.warnings),
+            "busy": self._busy.locked(),
         }
+
+    def _shown(self, path: Path) -> str:
+        """A file as the pages show it: relative to the data folder when inside it."""
+        return self.folder.relative(path) if path.is_relative_to(self.folder.root) else str(path)
 
     def recipe_info(self) -> dict[str, Any]:
         """The recipe in use: name, hash, file, measurements and rules."""
         r = self.recipe
+
+        def shapes(item: Any) -> dict[str, Any]:
+            return {
+                "region_mm": None if item.region_mm is None else list(item.region_mm),
+                "polygon_mm": None
+                if getattr(item, "polygon_mm", None) is None
+                else [list(p) for p in item.polygon_mm],
+                "line_mm": None if getattr(item, "line_mm", None) is None else list(item.line_mm),
+            }
+
         return {
             "name": r.name,
             "hash": r.content_hash,
-            "file": self.folder.relative(self.recipe_path)
-            if self.recipe_path.is_relative_to(self.folder.root)
-            else str(self.recipe_path),
+            "file": self._shown(self.recipe_path),
             "description": r.description,
             "measurements": [
                 {
@@ -349,20 +349,29 @@ class WebStation:
                     "nominal": m.nominal,
                     "lower": m.lower,
                     "upper": m.upper,
-                    "region_mm": None if m.region_mm is None else list(m.region_mm),
+                    **shapes(m),
                 }
                 for m in r.measurements
             ],
             "defect_rules": [
-                {
-                    "name": d.name,
-                    "kinds": list(d.kinds),
-                    "max_count": d.max_count,
-                    "region_mm": None if d.region_mm is None else list(d.region_mm),
-                }
+                {"name": d.name, "kinds": list(d.kinds), "max_count": d.max_count, **shapes(d)}
                 for d in r.defect_rules
             ],
         }
+
+    def recipe_versions(self) -> list[dict[str, Any]]:
+        """The archived versions of the recipe in use (oldest first), by content hash."""
+        from lumiform.station import recipe_versions
+
+        return [
+            {
+                "hash": v.recipe_hash,
+                "saved_utc": v.saved_utc,
+                "current": v.recipe_hash == self.recipe.content_hash,
+                "file": self._shown(v.path),
+            }
+            for v in recipe_versions(self.recipe_path)
+        ]
 
     def counters(self) -> dict[str, Any]:
         """Parts, OK, NG and yield since the counters were last reset."""
@@ -402,129 +411,78 @@ class WebStation:
 
     # ------------------------------------------------------------------ one part
 
-    def _new_part_id(self, part_id: str | None) -> str:
+    def _take_part_id(self, part_id: str | None) -> str | None:
         if part_id is not None:
             return check_part_id(part_id)
         with self._state_lock:
-            if self.next_part_id is not None:
-                chosen, self.next_part_id = self.next_part_id, None
-                return chosen
-        return f"P-{self._sequence + 1:06d}"
+            chosen, self.next_part_id = self.next_part_id, None
+        return chosen
 
-    def _open_rig(self, sequence: int, part: str | None) -> tuple[Any, str | None]:
-        from lumiform.acquire import load_rig, open_rig, simulated_rig
-
-        if self.simulated:
-            name = part or SIM_PARTS[(sequence - 1) % len(SIM_PARTS)]
-            if name not in set(SIM_PARTS):
-                raise InputError(
-                    f"the simulated station has the parts {sorted(set(SIM_PARTS))}; got {name!r}."
-                )
-            return simulated_rig(name, rig=self.sim_rig, seed=sequence), name
-        if part is not None:
-            raise InputError("`part` chooses a simulated part; this station has a real rig.")
-        assert self.config.rig_file is not None
-        return open_rig(load_rig(self.config.rig_file)), None
-
-    def inspect_part(
-        self, *, part_id: str | None = None, part: str | None = None, who: str = "local"
-    ) -> dict[str, Any]:
-        """Capture, inspect, record and picture one part; push its verdict.
+    def inspect_part(self, *, part_id: str | None = None, who: str = "local") -> dict[str, Any]:
+        """Capture, inspect, record and picture one part now; push its verdict.
 
         Parameters
         ----------
         part_id : str, optional
-            The part's id (the next id typed on the Run page, else ``P-000123``).
-        part : str, optional
-            Simulated station only: which library part (one of :data:`SIM_PARTS`).
+            The part's id (else the id typed on the Run page, else the
+            station's: the simulated part's serial, or its counter).
         who : str
-            For the record's provenance.
+            Recorded as the part's operator.
 
         Returns
         -------
         dict
-            :func:`part_summary` of the stored part.
+            :func:`part_summary` of the stored part, with ``verdict_at`` and
+            ``published`` (Unix times).
 
         Raises
         ------
         StationBusyError
-            Another capture holds the rig.
+            A run or another capture holds the rig.
         InputError, DeviceError
-            A bad part, a capture or inspection that failed (nothing is recorded).
+            A bad part id, a capture or inspection that failed (nothing is recorded).
         """
-        if not self._rig_lock.acquire(blocking=False):
+        checked = None if part_id is None else check_part_id(part_id)
+        if self.run.state != "idle" or not self._busy.acquire(blocking=False):
             raise StationBusyError("the rig is busy with another part; wait, or stop the run.")
         try:
-            return self._inspect_locked(part_id=part_id, part=part, who=who)
+            return self._call(self._one, checked, who, run_id="", index=1)
         finally:
-            self._rig_lock.release()
+            self._busy.release()
 
-    def _inspect_locked(
-        self, *, part_id: str | None, part: str | None, who: str
-    ) -> dict[str, Any]:
-        from lumiform.acquire import capture_scan
-        from lumiform.pipeline import inspect_source
+    def _one(self, part_id: str | None, who: str, *, run_id: str, index: int) -> dict[str, Any]:
+        """(worker) One part through the station; the summary pushed as a ``verdict``."""
+        station = self._station
+        station.operator = who
+        pid = self._take_part_id(part_id)
+        started = time.time()
+        pushed: dict[str, Any] = {}
 
-        t0 = time.perf_counter()
-        sequence = self._sequence + 1
-        pid = self._new_part_id(part_id)
-        rig, part_name = self._open_rig(sequence, part)
-        stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S-%f")
-        name = f"{stamp}-{safe_name(pid)}"
-        scan_rel = f"scans/{name}"
-        with rig:
-            capture_scan(rig, self.folder.root / scan_rel)
-        t1 = time.perf_counter()
-        result, hm, scan = inspect_source(self.folder.root / scan_rel, self.recipe)
-        verdict_at = time.time()
-        t2 = time.perf_counter()
-        timings = {"capture": round(t1 - t0, 4), "inspect": round(t2 - t1, 4)}
-        meta = {
-            **dict(result.meta),
-            "part_id": pid,
-            "station": "simulated" if self.simulated else str(self.config.rig_file),
-            "simulated_part": part_name,
-            "operator": who,
-        }
-        result = dataclasses.replace(result, meta=meta)
-        self._write_pictures(name, result, hm)
-        t3 = time.perf_counter()
-        timings["pictures"] = round(t3 - t2, 4)
-        report_rel = f"reports/{name}.html"
-        stored = dataclasses.replace(result, meta={**meta, "station_timings_s": timings})
-        with self.store() as store:
-            row_id = store.add(stored, part_id=pid, scan_path=scan_rel, report_path=report_rel)
-            row = store.get(row_id)
-        self._sequence = sequence
-        t4 = time.perf_counter()
-        timings["store"] = round(t4 - t3, 4)
-        timings["cycle"] = round(t4 - t0, 4)
-        summary = part_summary(row, folder=self.folder)
-        summary["timings"] = timings
-        summary["report_pending"] = True
-        summary["verdict_at"] = verdict_at
-        self.hub.publish("verdict", summary)
-        self._pending_reports.add(row_id)
-        with self._state_lock:
-            if self._reports is None:
-                self._reports = ThreadPoolExecutor(1, thread_name_prefix="lumiform-report")
-            reports = self._reports
-        reports.submit(self._keep_map, name, hm)
-        reports.submit(
-            self._write_report, row_id, report_rel, result, hm, scan.meta if scan else None
-        )
-        return summary
+        def stored(record: Any, result: InspectionResult, hm: HeightMap) -> None:
+            t = record.timings
+            verdict_at = started + t["capture_s"] + t["reconstruct_s"] + t["inspect_s"]
+            t0 = time.perf_counter()
+            self._write_pictures(record.row_id, result, hm)
+            with self.store(readonly=True) as store:
+                row = store.get(record.row_id)
+            summary = part_summary(row, folder=self.folder)
+            timings = {**t, "pictures_s": round(time.perf_counter() - t0, 4)}
+            summary.update(timings=timings, verdict_at=verdict_at, truth=record.truth)
+            pushed.update(self.hub.publish("verdict", summary).data)
+            self._keep_map(record.row_id, hm)
 
-    def _write_pictures(self, name: str, result: InspectionResult, hm: Any) -> None:
-        import json
+        record = station.run_part(index=index, part_id=pid, run_id=run_id, on_stored=stored)
+        return {**pushed, "timings": {**pushed["timings"], **record.timings}}
 
+    def _write_pictures(self, row_id: int, result: InspectionResult, hm: HeightMap) -> None:
         from lumiform.io import atomic_folder
         from lumiform.station.web.pictures import map_png, overlay
 
         threshold = next(
             (r.threshold_mm for r in self.recipe.defect_rules if r.threshold_mm), None
         )
-        with atomic_folder(self.folder.root / "previews" / name, overwrite=True) as tmp:
+        target = self.folder.root / preview_dir(row_id)
+        with atomic_folder(target, overwrite=True) as tmp:
             (tmp / "height.png").write_bytes(map_png(np.asarray(hm.z_mm), kind="height"))
             comparison = result.comparison
             if comparison is not None:
@@ -538,48 +496,46 @@ class WebStation:
             geometry = overlay(result, hm, self.recipe)
             (tmp / "overlay.json").write_text(json.dumps(geometry), encoding="utf-8")
 
-    def _write_report(
-        self, row_id: int, report_rel: str, result: InspectionResult, hm: Any, rig: Any
-    ) -> None:
-        from lumiform.report.write import write_report
+    def _keep_map(self, row_id: int, hm: HeightMap) -> None:
+        """Keep the part's height map (``maps/<id>.tiff``) off the critical path."""
+        with self._state_lock:
+            if self._aux is None:
+                self._aux = ThreadPoolExecutor(1, thread_name_prefix="lumiform-maps")
+            aux = self._aux
+        aux.submit(self._write_map, row_id, hm)
 
-        try:
-            write_report(
-                self.folder.root / report_rel,
-                result,
-                heightmap=hm,
-                recipe=self.recipe,
-                rig=rig,
-                title=f"{result.meta.get('part_id', '')}: {result.verdict} — {result.recipe_name}",
-            )
-            self.hub.publish("report", {"id": row_id, "report": f"/results/{row_id}/report"})
-        except Exception as err:  # the record stands; the page says the report is missing
-            self.hub.publish("report", {"id": row_id, "error": str(err)})
-        finally:
-            self._pending_reports.discard(row_id)
-
-    def _keep_map(self, name: str, hm: Any) -> None:
-        """Keep the part's height map (``maps/<name>.tiff``) for teaching and previews."""
+    def _write_map(self, row_id: int, hm: HeightMap) -> None:
         from lumiform.io import write_heightmap_tiff
 
         folder = self.folder.root / "maps"
         try:
-            write_heightmap_tiff(folder / f"{name}.tiff", hm)
-            kept = sorted(folder.glob("*.tiff"))
+            write_heightmap_tiff(folder / f"{int(row_id)}.tiff", hm)
+            kept = sorted(folder.glob("*.tiff"), key=lambda p: int(p.stem))
             for old in kept[: max(0, len(kept) - self.config.keep_maps)]:
                 old.unlink(missing_ok=True)
-        except (InputError, OSError):  # a map is a convenience, the record stands
+        except (InputError, OSError, ValueError):  # a map is a convenience, the record stands
             pass
 
-    def kept_map(self, row: StoredInspection) -> Path | None:
+    def kept_map(self, row_id: int) -> Path | None:
         """The kept height map of a stored part, or None (contained in the data folder)."""
-        name = _preview_name(row)
-        if name is None:
-            return None
         try:
-            return self.folder.path(f"maps/{name}.tiff")
+            return self.folder.path(f"maps/{int(row_id)}.tiff")
         except InputError:
             return None
+
+    def report_pending(self, row_id: int) -> bool:
+        """Whether the report of `row_id` is promised but not written yet."""
+        with self.store(readonly=True) as store:
+            row = store.get(row_id)
+        if not row.report_path:
+            return False
+        try:
+            self.folder.path(row.report_path, must_exist=False)
+        except InputError:  # outside the data folder: never served, never pending
+            return False
+        return not _exists(self.folder, row.report_path)
+
+    # ------------------------------------------------------------------ teaching
 
     def teach_parts(self, limit: int = 50) -> list[tuple[dict[str, Any], Path]]:
         """The newest stored parts whose height maps are kept, newest first."""
@@ -587,7 +543,7 @@ class WebStation:
             rows = store.query(newest_first=True, limit=max(limit * 4, 50))
         out = []
         for row in rows:
-            path = self.kept_map(row)
+            path = self.kept_map(row.id)
             if path is not None:
                 out.append((part_summary(row, folder=self.folder), path))
             if len(out) >= limit:
@@ -605,83 +561,162 @@ class WebStation:
         _text, recipe = compose_recipe(self.recipe_text(), draft, source=str(self.recipe_path))
         return dataclasses.replace(recipe, base_dir=str(self.recipe_path.parent))
 
+    def _editable(self) -> Path:
+        """The recipe file edits go to: the one in use, or its copy in the data folder.
+
+        A recipe given from outside the data folder is copied (with its model)
+        to ``<data>/recipes/`` and its version archived there first; from then
+        on the station uses the copy.
+        """
+        from lumiform.station import archive_recipe
+
+        if self.recipe_path.is_relative_to(self.folder.root):
+            return self.recipe_path
+        target = self.folder.root / "recipes" / self.recipe_path.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        spec = self.recipe.reference
+        name = None if spec is None else (spec.golden_model or spec.heightmap or spec.cad)
+        if name is not None and not Path(name).is_absolute():
+            source = Path(self.recipe.base_dir) / name
+            copy = target.parent / name
+            if source.is_file() and not copy.exists():
+                copy.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(source, copy)
+        if not target.exists() or target.read_bytes() != self.recipe_path.read_bytes():
+            from lumiform.io import atomic_write_bytes
+
+            atomic_write_bytes(target, self.recipe_path.read_bytes())
+        archive_recipe(target)
+        return target
+
+    @contextlib.contextmanager
+    def _idle(self, what: str) -> Iterator[None]:
+        """Hold the rig while nothing runs (StationBusyError otherwise)."""
+        if self.run.state != "idle" or not self._busy.acquire(blocking=False):
+            raise StationBusyError(f"the station is inspecting parts; stop the run to {what}.")
+        try:
+            yield
+        finally:
+            self._busy.release()
+
+    def _switch(self, write: Callable[[Path], _T]) -> _T:
+        """Write a new version of the editable recipe with `write` and open the station on it.
+
+        If the station refuses the new version (its checks), the old text is
+        put back and the station goes on with it; the error is raised.
+        """
+        from lumiform.io import atomic_write_bytes
+
+        previous_path = self.recipe_path
+        target = self._editable()
+        old_text = target.read_bytes()
+        out = write(target)
+        self.recipe_path = target
+        try:
+            self._reopen()
+        except Exception:
+            atomic_write_bytes(target, old_text)
+            self.recipe_path = previous_path
+            self._reopen()
+            raise
+        return out
+
     def save_recipe(self, draft: Any, *, who: str) -> dict[str, Any]:
         """Write the draft as a new version of the station's recipe; use it from now on.
 
-        The version in use is archived first under its content hash
-        (``recipes/.versions/<stem>/<hash>.toml``, never overwritten); the new
-        text replaces the station's recipe file in the data folder.
+        The version in use stays in the recipe's version archive
+        (:func:`lumiform.station.archive_recipe`, one file per content hash,
+        never overwritten); the new text replaces the recipe file, is archived
+        too, and the station is opened again with it (its checks apply: a
+        region outside the field is refused and the old version stays in use).
         """
         from lumiform.io import atomic_write_bytes
+        from lumiform.station import archive_recipe
         from lumiform.station.web.teach import compose_recipe
 
         text, _checked = compose_recipe(self.recipe_text(), draft, source=str(self.recipe_path))
-        with self._rig_lock:  # not while a part is judged by the old version
+        with self._idle("save a recipe"):
             previous = self.recipe
-            archive = self._archive(previous)
+            self._switch(lambda t: atomic_write_bytes(t, text.encode("utf-8")))
             target = self.recipe_path
-            if not target.is_relative_to(self.folder.root):  # edits stay in the data folder
-                target = self.folder.root / "recipes" / target.name
-                self._copy_reference(previous, target.parent)
-            atomic_write_bytes(target, text.encode("utf-8"))
-            self.recipe_path, self.recipe = self._read(target)
-            self._archive(self.recipe)
+            version = archive_recipe(target)
         self.hub.publish("change", {"what": "recipe", "hash": self.recipe.content_hash})
         return {
             "name": self.recipe.name,
-            "hash": self.recipe.content_hash,
+            "hash": version.recipe_hash,
             "previous_hash": previous.content_hash,
-            "file": self.folder.relative(target),
-            "versions": len(list(archive.parent.glob("*.toml"))),
+            "file": self._shown(target),
+            "versions": len(self.recipe_versions()),
         }
 
-    def _read(self, path: Path) -> tuple[Path, Recipe]:
-        from lumiform.store import read_recipe
+    def teach_model(
+        self, ids: list[int], *, name: str | None, sigma: float, who: str
+    ) -> dict[str, Any]:
+        """Teach the part from stored good parts: golden model + starter recipe, used from now on.
 
-        return path, read_recipe(path)
+        :func:`lumiform.station.teach` on the kept height maps of the parts
+        `ids` (at least three), written over the editable recipe (its present
+        version archived first), the model beside it named by its hash.
+        """
+        from lumiform.station import teach
 
-    def _archive(self, recipe: Recipe) -> Path:
-        from lumiform.io import atomic_write_bytes
+        unique = list(dict.fromkeys(int(i) for i in ids))
+        maps = [self.kept_map(i) for i in unique]
+        missing = [i for i, m in zip(unique, maps, strict=True) if m is None]
+        if missing:
+            raise InputError(
+                f"the parts {missing} have no kept height map (see /api/teach/parts); pick "
+                "parts the station inspected recently."
+            )
+        with self._idle("teach"):
+            previous = self.recipe
+            found = [m for m in maps if m is not None]
+            taught = self._switch(
+                lambda t: teach(found, t, name=name or previous.name, sigma=sigma)
+            )
+        self.hub.publish("change", {"what": "recipe", "hash": self.recipe.content_hash})
+        return {
+            **taught.to_dict(),
+            "recipe": self._shown(taught.recipe_path),
+            "model": self._shown(taught.model_path),
+            "previous_hash": previous.content_hash,
+            "parts": unique,
+        }
 
-        stem = Path(self.recipe_path).stem
-        path = (
-            self.folder.root
-            / "recipes"
-            / ".versions"
-            / stem
-            / (recipe.content_hash.split(":", 1)[1][:16] + ".toml")
-        )
-        if not path.exists():
-            atomic_write_bytes(path, Path(recipe.source).read_bytes())
-        return path
+    # ------------------------------------------------------------------ calibration
 
-    def _copy_reference(self, recipe: Recipe, folder: Path) -> None:
-        import shutil
+    def calibrated(self, outcome: Any) -> dict[str, Any]:
+        """After a calibration was written into the rig file: open the station again."""
+        self.hub.publish("change", {"what": "calibration", "kind": outcome.kind})
+        return {
+            "kind": outcome.kind,
+            "sha256": outcome.sha256,
+            "method": outcome.method,
+            "replaced": outcome.replaced,
+            "rig_file": self._shown(self.rig_file),
+        }
 
-        spec = recipe.reference
-        name = None if spec is None else (spec.golden_model or spec.heightmap or spec.cad)
-        if name is None or Path(name).is_absolute():
-            return
-        source = Path(recipe.base_dir) / name
-        target = folder / name
-        if source.is_file() and not target.exists():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(source, target)
-
-    def report_pending(self, row_id: int) -> bool:
-        """Whether the report of `row_id` is still being written."""
-        return row_id in self._pending_reports
+    @contextlib.contextmanager
+    def calibrating(self) -> Iterator[Path]:
+        """Hold the rig for a calibration of the rig file; the station is opened again after."""
+        with self._idle("calibrate"):
+            try:
+                yield self.rig_file
+            finally:
+                self._reopen()
 
     # ------------------------------------------------------------------ run loop
 
     def start_run(self, *, count: int | None, who: str) -> dict[str, Any]:
         """Start inspecting parts one after another (`count` parts, or until stopped)."""
+        from lumiform.station.run import _new_run_id
+
         if count is not None and (isinstance(count, bool) or int(count) != count or count < 1):
             raise InputError(f"`count` must be a whole number >= 1 or empty; got {count!r}.")
         with self._state_lock:
             if self.run.state != "idle":
                 raise StationBusyError(f"the station is {self.run.state}; stop it first.")
-            if self._rig_lock.locked():
+            if not self._busy.acquire(blocking=False):
                 raise StationBusyError("the rig is busy with a part; wait for it.")
             self._stop.clear()
             self.run = RunState(
@@ -689,11 +724,9 @@ class WebStation:
                 target=None if count is None else int(count),
                 started=datetime.now(UTC).isoformat(timespec="seconds"),
                 started_by=who,
+                run_id=_new_run_id(),
             )
-            self._thread = threading.Thread(
-                target=self._loop, args=(who,), name="lumiform-run", daemon=True
-            )
-            self._thread.start()
+            self._loop_future = self._worker.submit(self._loop, who)
         self.hub.publish("run", self.run.as_dict())
         return self.run.as_dict()
 
@@ -707,42 +740,35 @@ class WebStation:
         return self.run.as_dict()
 
     def _loop(self, who: str) -> None:
+        """(worker) The run: ``run_part`` after ``run_part`` until the count or Stop."""
+        state = self.run
         try:
             while not self._stop.is_set():
-                if self.run.target is not None and self.run.done >= self.run.target:
+                if state.target is not None and state.done >= state.target:
                     break
-                self.inspect_part(who=who)
-                self.run.done += 1
-                self.hub.publish("run", self.run.as_dict())
+                self._one(None, who, run_id=state.run_id or "", index=state.done + 1)
+                state.done += 1
+                self.hub.publish("run", state.as_dict())
         except Exception as err:  # a failed part stops the run with its reason
-            self.run.error = str(err)
+            state.error = str(err)
         finally:
             with self._state_lock:
-                self.run.state = "idle"
-            self.hub.publish("run", self.run.as_dict())
+                state.state = "idle"
+                self._busy.release()
+            self.hub.publish("run", state.as_dict())
 
     # ------------------------------------------------------------------ live
 
     def live_rig(self) -> Any:
         """The rig the live view uses (kept, so the simulated scene renders once)."""
-        from lumiform.acquire import load_rig, open_rig, simulated_rig
+        from lumiform.acquire import load_rig, open_rig
 
         if self._live_rig is None:
-            if self.simulated:
-                self._live_rig = simulated_rig(SIM_PARTS[0], rig=self.sim_rig, seed=0)
-            else:
-                assert self.config.rig_file is not None
-                self._live_rig = open_rig(load_rig(self.config.rig_file))
+            self._live_rig = open_rig(load_rig(self.rig_file))
         return self._live_rig
 
     @contextlib.contextmanager
     def rig_in_use(self) -> Iterator[None]:
         """Hold the rig (StationBusyError if a part or a run has it)."""
-        if self.run.state != "idle" or not self._rig_lock.acquire(blocking=False):
-            raise StationBusyError(
-                "the station is inspecting parts; stop the run to use the live view."
-            )
-        try:
+        with self._idle("use the live view"):
             yield
-        finally:
-            self._rig_lock.release()

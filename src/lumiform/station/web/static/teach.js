@@ -219,8 +219,51 @@
 
   function report(err) { LF.toast(err.message, true); }
 
+  function showVersions() {
+    return LF.api("GET", "/api/recipes").then(function (r) {
+      const box = $("recipe-versions");
+      box.textContent = "";
+      $("recipe-file").textContent = r.file;
+      r.archived.forEach(function (v, k) {
+        if (k) { box.appendChild(document.createTextNode(", ")); }
+        box.appendChild(LF.el("code", { className: v.current ? "current" : "", title: v.saved_utc }, v.hash.slice(7, 19) + (v.current ? " (in use)" : "")));
+      });
+    });
+  }
+
+  function showPicks(parts) {
+    const box = $("pick-parts");
+    box.textContent = "";
+    parts.forEach(function (p) {
+      const input = LF.el("input", { type: "checkbox", value: String(p.id), checked: p.verdict === "PASS" });
+      box.appendChild(LF.el("label", { className: "pick v-" + p.verdict }, input, " " + p.part_id + " (" + LF.verdictWord(p.verdict) + ")"));
+    });
+  }
+
+  function buildModel() {
+    const ids = Array.from(document.querySelectorAll("#pick-parts input:checked")).map(function (i) { return Number(i.value); });
+    const button = $("build-model");
+    button.disabled = true;
+    $("taught").textContent = "building the model from " + ids.length + " parts …";
+    LF.api("POST", "/api/teach/model", { ids: ids }).then(function (r) {
+      $("taught").textContent = "taught " + r.recipe + ": " + r.recipe_hash + " (model " + r.model + ")";
+      $("taught").dataset.hash = r.recipe_hash;
+      const table = $("proposals");
+      table.hidden = false;
+      const body = table.querySelector("tbody");
+      body.textContent = "";
+      r.proposals.forEach(function (p) {
+        body.appendChild(LF.el("tr", {}, LF.el("td", {}, p.name), LF.el("td", {}, LF.fmt(p.mean) + " " + p.unit),
+          LF.el("td", {}, LF.fmt(p.sigma)), LF.el("td", {}, LF.fmt(p.tolerance)), LF.el("td", {}, p.basis)));
+      });
+      LF.toast("new recipe version " + r.recipe_hash.slice(0, 19));
+      return LF.api("GET", "/api/teach/recipe").then(showRecipe).then(showVersions);
+    }).catch(function (err) { $("taught").textContent = ""; report(err); }).then(function () { button.disabled = false; });
+  }
+
   async function loadReference() {
     const parts = await LF.api("GET", "/api/teach/parts?limit=30");
+    showPicks(parts);
     const good = parts.filter(function (p) { return p.verdict === "PASS"; });
     const part = good[0] || parts[0];
     if (!part) {
@@ -238,7 +281,9 @@
 
   document.addEventListener("DOMContentLoaded", function () {
     LF.api("GET", "/api/teach/recipe").then(showRecipe).catch(report);
+    showVersions().catch(report);
     loadReference().catch(report);
+    $("build-model").addEventListener("click", buildModel);
     document.querySelectorAll("[data-tool]").forEach(function (b) {
       b.addEventListener("click", function () {
         clearDrawing();
@@ -277,7 +322,7 @@
         draft.measurements = []; draft.defect_rules = []; draft.limits = []; draft.remove = [];
         showDraft();
         LF.toast("new recipe version " + r.hash.slice(0, 19));
-        return LF.api("GET", "/api/teach/recipe").then(showRecipe);
+        return LF.api("GET", "/api/teach/recipe").then(showRecipe).then(showVersions);
       }).catch(report);
     });
     showDraft();
