@@ -6,14 +6,19 @@ networking) and a fresh profile folder. The tests skip without Chromium or
 Playwright, and fail instead when ``LUMIFORM_REQUIRE_BROWSER=1`` (``.ci/run``
 sets it). Screenshots go to a temporary folder, or to ``$LUMIFORM_SCREENSHOTS``.
 
-* Run: four parts on the simulated station; the fourth, the 12.5 mm pyramid,
-  shows NG with its reason, pushed to the page (no reload) within 300 ms of
-  its verdict;
+* Run: three parts of the simulated line, started from the page with the
+  first part's id typed; the third, which the simulator made defective,
+  shows NG with its reason and its defects outlined, pushed to the page (no
+  reload) within 300 ms of its verdict;
 * Results: filtering by verdict shows exactly the NG parts the API lists; the
   trend and histogram are drawn;
+* Teach: the model built from the good parts picked on the page, then
+  regions drawn with the mouse (rectangle, polygon, line), previewed on stored
+  parts and saved as a new version, which the next part is judged by;
 * Live: the camera frame, its feedback and histogram;
-* Calibrate: OpenCV's chessboard photos uploaded through the form give the
-  per-view residual table;
+* Calibrate: the light calibration and OpenCV's chessboard photos uploaded
+  through the form, each written into the rig file (its table refreshed),
+  with the per-view residual table;
 * a standalone report opened from disk unpacks its plotly.js and draws every
   plot, loading nothing from any network;
 * beyond localhost, a page without a token is refused (401, the sign-in form),
@@ -103,57 +108,72 @@ def _page(context):
 
 
 @pytest.mark.slow
-def test_run_parts_and_see_ng_with_its_reason(chromium, server, shots):
-    url, _app = server
-    page, errors = _page(chromium)
-    page.goto(f"{url}/run")
-    page.wait_for_function("document.getElementById('connection').className.includes('live')")
-    assert page.inner_text("#verdict") == "—"
-    page.fill("#count", "4")
-    page.click("#start")
-    # four parts: pyramid, pyramid, pyramid, then the 12.5 mm pyramid (the simulated plan)
-    page.wait_for_function("document.querySelectorAll('#strip li').length === 4", timeout=240_000)
-    page.wait_for_function("document.getElementById('run-state').textContent === 'idle'")
-    assert page.inner_text("#verdict") == "NG"
-    assert "ng" in page.get_attribute("#verdict", "class")
-    reasons = page.inner_text("#reasons")
-    assert re.search(r"height: 1\d\.\d+ mm below the lower limit 23\.5 mm", reasons), reasons
-    strip = page.eval_on_selector_all("#strip li", "els => els.map(e => e.className)")
-    assert strip == ["ng", "ok", "ok", "ok"]  # newest first
-    assert page.inner_text("#count-total") == "4" and page.inner_text("#count-ng") == "1"
-    assert page.inner_text("#count-yield") == "75.0 %"
-    page.wait_for_selector("#pic-height img")
-    page.wait_for_selector("#pic-height svg rect.region")
-    shown = page.evaluate("window.lumiformShown")
-    assert len(shown) == 4  # pushed, never reloaded
-    since_verdict = [s["since_verdict_ms"] for s in shown]
-    assert statistics.median(since_verdict) < 300, since_verdict
-    page.screenshot(path=str(shots / "run.png"), full_page=True)
-    # the strip links to the part's page, and from there to its report
-    page.click("#strip li:first-child a")
-    page.wait_for_selector("#judgements")
-    assert page.inner_text("#verdict") == "NG"
-    wait_for(lambda: _reload_has(page, "#report-link"), 120)
-    page.click("#report-link")
-    page.wait_for_selector("#lf-3d .main-svg")  # drawn with the application's plotly.js
-    assert not page.query_selector(".plot-failed")
-    assert errors == []
+def test_run_parts_and_see_ng_with_its_reason(chromium, tmp_path, shots):
+    with live_server(station_config(tmp_path / "station")) as (url, _app):
+        page, errors = _page(chromium)
+        page.goto(f"{url}/run")
+        page.wait_for_function("document.getElementById('connection').className.includes('live')")
+        assert page.inner_text("#verdict") == "—"
+        page.fill("#part-id", "LABEL-9")
+        page.press("#part-id", "Enter")
+        page.wait_for_function(
+            "document.getElementById('toast').textContent.includes('next part: LABEL-9')"
+        )
+        page.fill("#count", "3")
+        page.click("#start")
+        # three parts of the simulated line: SN000001 (typed LABEL-9), SN000002 good,
+        # SN000003 with defects (the simulator's plan)
+        page.wait_for_function(
+            "document.querySelectorAll('#strip li').length === 3", timeout=240_000
+        )
+        page.wait_for_function("document.getElementById('run-state').textContent === 'idle'")
+        assert page.inner_text("#verdict") == "NG"
+        assert "ng" in page.get_attribute("#verdict", "class")
+        assert page.inner_text("#verdict-part") == "part SN000003"
+        reasons = page.inner_text("#reasons")
+        assert re.search(r"defects: \d defect\(s\) beyond the rule \(allowed 0\)", reasons), (
+            reasons
+        )
+        strip = page.eval_on_selector_all("#strip li", "els => els.map(e => e.className)")
+        assert strip == ["ng", "ok", "ok"]  # newest first
+        ids = page.eval_on_selector_all("#strip li a", "els => els.map(e => e.textContent)")
+        assert ids == ["NGSN000003", "OKSN000002", "OKLABEL-9"]
+        assert page.input_value("#part-id") == ""  # the typed id went to the first part
+        assert page.inner_text("#count-total") == "3" and page.inner_text("#count-ng") == "1"
+        assert page.inner_text("#count-yield") == "66.7 %"
+        page.wait_for_selector("#pic-height img")
+        page.wait_for_selector("#pic-height svg rect.region", state="attached")
+        page.wait_for_selector("#pic-height svg rect.defect", state="attached")
+        page.wait_for_selector("#pic-deviation img")
+        shown = page.evaluate("window.lumiformShown")
+        assert len(shown) == 3  # pushed, never reloaded
+        since_verdict = [s["since_verdict_ms"] for s in shown]
+        assert statistics.median(since_verdict) < 300, since_verdict
+        page.screenshot(path=str(shots / "run.png"), full_page=True)
+        # the strip links to the part's page, and from there to its report
+        page.click("#strip li:first-child a")
+        page.wait_for_selector("#judgements")
+        assert page.inner_text("#verdict") == "NG"
+        wait_for(lambda: _reload_has(page, "#report-link"), 120)
+        page.click("#report-link")
+        page.wait_for_selector("#lf-3d .main-svg")  # drawn with the application's plotly.js
+        assert not page.query_selector(".plot-failed")
+        assert errors == []
 
 
-def _parts(url: str, *, ok: int, ng: int) -> None:
-    """Parts on the server through the API (each test makes its own: xdist may split them)."""
+def _parts(url: str, n: int) -> list[dict]:
+    """`n` parts on the server through the API (each test makes its own: xdist may split)."""
     import httpx2 as httpx
 
-    for part in ["pyramid-50"] * ok + ["pyramid-50-low"] * ng:
-        r = wait_for(lambda p=part: _try_inspect(url, p), 600)
-        assert r.json()["verdict"] == ("PASS" if part == "pyramid-50" else "FAIL"), r.text
-    assert httpx.get(f"{url}/api/results").json()["total"] >= ok + ng
+    parts = [wait_for(lambda: _try_inspect(url), 600).json() for _ in range(n)]
+    assert httpx.get(f"{url}/api/results").json()["total"] >= n
+    return parts
 
 
-def _try_inspect(url: str, part: str):
+def _try_inspect(url: str):
     import httpx2 as httpx
 
-    r = httpx.post(f"{url}/api/inspect", json={"part": part}, timeout=600)
+    r = httpx.post(f"{url}/api/inspect", json={}, timeout=600)
     return r if r.status_code == 200 else None  # 409 while another test's run has the rig
 
 
@@ -167,7 +187,7 @@ def test_filter_results_by_verdict(chromium, server, shots):
     import httpx2 as httpx
 
     url, _app = server
-    _parts(url, ok=2, ng=1)
+    _parts(url, 3)  # three parts of the line: one of every three is defective
     expected = httpx.get(f"{url}/api/results", params={"verdict": "FAIL"}).json()
     page, errors = _page(chromium)
     page.goto(f"{url}/results")
@@ -200,17 +220,34 @@ def test_teach_draw_regions_save_and_the_next_part_uses_them(chromium, server, s
     import httpx2 as httpx
 
     url, _app = server
-    _parts(url, ok=1, ng=1)
+    parts = _parts(url, 5)  # five in a row: at least three good ones
     page, errors = _page(chromium)
     page.goto(f"{url}/teach")
     page.wait_for_selector("body[data-teach-ready='yes']")
+    # build the model from the good parts picked (the page ticks the OK ones)
+    picked = page.eval_on_selector_all(
+        "#pick-parts input:checked", "els => els.map(e => +e.value)"
+    )
+    good = {p["id"] for p in parts if p["ok"]}
+    assert good <= set(picked) and len(good) >= 3
+    page.click("#build-model")
+    page.wait_for_selector("#taught[data-hash]", timeout=120_000)
+    taught = page.get_attribute("#taught", "data-hash")
+    assert httpx.get(f"{url}/api/teach/recipe").json()["hash"] == taught
+    proposed = page.eval_on_selector_all(
+        "#proposals tbody tr td:first-child", "els => els.map(e => e.textContent)"
+    )
+    assert {"width", "length", "height"} <= set(proposed)
+    page.wait_for_function(f"document.getElementById('recipe-hash').textContent === '{taught}'")
     picture = page.locator("#pic-height svg")
+    overlay = httpx.get(f"{url}{parts[0]['pictures']['overlay']}").json()
+    x0_mm, x1_mm, y0_mm, y1_mm = overlay["extent_mm"]
 
     def at(x_mm: float, y_mm: float) -> tuple[float, float]:
-        # the picture spans x -40…40 and y 40…-40 mm (200 px of 0.4 mm), where it is now
+        # the picture spans the camera's field in mm (x right, y up), where it is now
         box = picture.bounding_box()
-        x = box["x"] + (x_mm + 40) / 80 * box["width"]
-        return x, box["y"] + (40 - y_mm) / 80 * box["height"]
+        x = box["x"] + (x_mm - x0_mm) / (x1_mm - x0_mm) * box["width"]
+        return x, box["y"] + (y1_mm - y_mm) / (y1_mm - y0_mm) * box["height"]
 
     # a rectangle: drag from (-10, 6) to (12, -4) mm
     page.mouse.move(*at(-10, 6))
@@ -257,9 +294,11 @@ def test_teach_draw_regions_save_and_the_next_part_uses_them(chromium, server, s
     page.wait_for_selector("#saved[data-hash]")
     saved = page.get_attribute("#saved", "data-hash")
     recipe = tomllib.loads(httpx.get(f"{url}/api/teach/recipe").json()["text"])
-    assert httpx.get(f"{url}/api/teach/recipe").json()["hash"] == saved
+    assert httpx.get(f"{url}/api/teach/recipe").json()["hash"] == saved != taught
+    versions = {v["hash"] for v in httpx.get(f"{url}/api/recipes").json()["archived"]}
+    assert {taught, saved} <= versions
     drawn = {m["name"]: m for m in recipe["measurement"]}
-    px = 80 / picture.bounding_box()["width"]  # one screen pixel in mm
+    px = (x1_mm - x0_mm) / picture.bounding_box()["width"]  # one screen pixel in mm
     assert drawn["apex box"]["region_mm"] == pytest.approx([-10, -4, 12, 6], abs=2 * px)
     assert drawn["across"]["line_mm"] == pytest.approx([-35, 0, 35, 0], abs=2 * px)
     corners = [c for corner in drawn["corner"]["polygon_mm"] for c in corner]
@@ -295,19 +334,37 @@ def test_live_page_shows_frames_feedback_and_histogram(chromium, server, shots):
 
 @pytest.mark.slow
 @pytest.mark.realdata
-def test_calibrate_camera_from_photos_in_the_form(chromium, server, shared_data):
-    url, _app = server
+def test_calibrate_lights_and_camera_into_the_rig_file(chromium, tmp_path, shared_data):
+    from lumiform.acquire import load_rig
+
     photos = sorted(shared_data("calib/opencv_stereo_9x6_left").glob("left*.jpg"))
-    page, errors = _page(chromium)
-    page.goto(f"{url}/calibrate")
-    page.set_input_files("#photos", [str(p) for p in photos])
-    page.click("#calibrate")
-    page.wait_for_selector("#calibration-result:not([hidden])", timeout=180_000)
-    rows = page.eval_on_selector_all("#cal-views tbody tr", "els => els.length")
-    assert rows == len(photos)
-    assert float(page.inner_text("#cal-rms")) < 1.0  # OpenCV's sample: about 0.4 px
-    assert page.inner_text("#cal-file").startswith("calibration/camera-")
-    assert errors == []
+    config = station_config(tmp_path / "station")
+    with live_server(config) as (url, _app):
+        page, errors = _page(chromium)
+        page.goto(f"{url}/calibrate")
+        page.wait_for_selector("#rig-calibrations tbody tr[data-kind='lights']")
+        assert page.inner_text("#rig-file") == str(config.rig_file)
+        before = load_rig(config.rig_file).calibration.lights.date
+        page.click("#calibrate-lights")
+        page.wait_for_selector("#lights-result:not([hidden])", timeout=120_000)
+        assert page.eval_on_selector_all("#lights-table tbody tr", "els => els.length") == 4
+        from lumiform.station import rig_status
+
+        status = rig_status(load_rig(config.rig_file))
+        assert load_rig(config.rig_file).calibration.lights.date > before
+        lights = next(c for c in status.calibrations if c.kind == "lights")
+        assert lights.sha256.startswith(page.inner_text("#lights-hash"))
+        page.set_input_files("#photos", [str(p) for p in photos])
+        page.click("#calibrate")
+        page.wait_for_selector("#calibration-result:not([hidden])", timeout=180_000)
+        rows = page.eval_on_selector_all("#cal-views tbody tr", "els => els.length")
+        assert rows == len(photos)
+        assert float(page.inner_text("#cal-rms")) < 1.0  # OpenCV's sample: about 0.4 px
+        assert page.inner_text("#cal-file") == str(config.rig_file)
+        page.wait_for_selector("#rig-calibrations tbody tr[data-kind='camera'].pass")
+        camera = load_rig(config.rig_file).calibration.camera
+        assert camera is not None and len(camera.view_rms_px) == camera.views
+        assert errors == []
 
 
 def test_standalone_report_draws_offline(chromium, tmp_path):

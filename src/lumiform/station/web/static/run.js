@@ -15,8 +15,10 @@
     reasons.textContent = "";
     part.reasons.forEach(function (r) { reasons.appendChild(LF.el("li", {}, r)); });
     const t = part.timings || {};
-    $("cycle").textContent = t.cycle ? "cycle " + t.cycle.toFixed(2) + " s (capture "
-      + t.capture.toFixed(2) + " s, inspect " + t.inspect.toFixed(2) + " s)" : "";
+    $("cycle").textContent = t.cycle_s ? "cycle " + t.cycle_s.toFixed(2) + " s (capture "
+      + t.capture_s.toFixed(2) + " s, reconstruct " + t.reconstruct_s.toFixed(2) + " s, inspect "
+      + t.inspect_s.toFixed(2) + " s)" : "";
+    if (part.serial && part.serial !== part.part_id) { $("verdict-part").textContent += " (serial " + part.serial + ")"; }
     LFPictures.show("pic-height", part, "height");
     LFPictures.show("pic-deviation", part, "deviation");
   }
@@ -69,6 +71,7 @@
       verdict: function (part) {
         showPart(part);
         addStrip(part);
+        if ($("part-id").value.trim() === part.part_id) { $("part-id").value = ""; }  /* used */
         const now = Date.now() / 1000;
         const shown = { id: part.id, latency_ms: (now - part.published) * 1000,
           since_verdict_ms: part.verdict_at ? (now - part.verdict_at) * 1000 : null };
