@@ -36,7 +36,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from web_support import SMALL_RIG, TEST_RECIPE, live_server, station_config  # noqa: E402
+from web_support import (
+    TEST_GRID,
+    TEST_RECIPE,
+    copy_station,
+    live_server,
+    station_config,
+)
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -81,9 +87,7 @@ def verdict_to_page(parts: int, folder: Path) -> list[str]:
         page.wait_for_function("document.getElementById('connection').className.includes('live')")
         page.fill("#count", str(parts))
         page.click("#start")
-        page.wait_for_function(
-            f"window.lumiformShown.length >= {parts}", timeout=parts * 120_000
-        )
+        page.wait_for_function(f"window.lumiformShown.length >= {parts}", timeout=parts * 120_000)
         shown = page.evaluate("window.lumiformShown")
         context.close()
     since_verdict = [s["since_verdict_ms"] for s in shown]
@@ -102,8 +106,8 @@ def _fill_store(path: Path, n: int) -> tuple[str, str]:
     from lumiform.types import HeightMap
 
     recipe = parse_recipe(TEST_RECIPE)
-    px = SMALL_RIG.camera.pixel_size_mm
-    base = render_truth("pyramid-50", (200, 200), px).height_mm
+    px = TEST_GRID["pixel_size_mm"]
+    base = render_truth("pyramid-50", TEST_GRID["shape"], px).height_mm
     good = inspect_heightmap(HeightMap(base, px), recipe)
     bad = inspect_heightmap(HeightMap(base * 0.5, px), recipe)
     t0 = datetime(2026, 1, 5, 6, 0, tzinfo=UTC)
@@ -164,33 +168,36 @@ def api_latency(records: int, requests: int, folder: Path) -> list[str]:
 
 
 def cycle_times(parts: int, folder: Path) -> list[str]:
-    """Per-part cycle time of a run started from the UI against the same loop without it.
+    """Per-part cycle time of a run started from the UI against ``lumiform run``'s loop.
 
-    The same simulated station runs `parts` parts twice: through the server
-    (``POST /api/run/start``, each verdict read from the event stream) and by
-    the station's loop called directly (what the command line does). The
-    overhead is the difference of the median per-part time.
+    The same small simulated station (the tests' station, 324 x 242 px) runs
+    `parts` parts twice: by :meth:`lumiform.station.Station.run` called
+    directly (what ``lumiform run`` does) and through the server
+    (``POST /api/run/start``, each verdict read from the event stream). Both
+    write the NG parts' reports in a separate process, as ``lumiform run``
+    does by default. The overhead is the difference of the median per-part
+    time.
     """
     import httpx2 as httpx
 
-    from lumiform.station.web.events import EventHub
-    from lumiform.station.web.audit import AuditLog
-    from lumiform.station.web.station import WebStation
+    from lumiform.station import Station
 
-    direct_folder = folder / "direct"
-    config = station_config(direct_folder).prepare()
-    station = WebStation(config, hub=EventHub(), audit=AuditLog(direct_folder))
-    station.inspect_part()  # warm-up: imports, compiled kernels
-    direct = []
-    t_prev = time.perf_counter()
-    for _ in range(parts):
-        station.inspect_part()
-        now = time.perf_counter()
-        direct.append(now - t_prev)
-        t_prev = now
-    station.close()
+    rig, recipe = copy_station(folder / "direct")
+    direct: list[float] = []
+    with Station(rig=rig, recipe=recipe, store=str(folder / "direct.db"), out=folder) as st:
+        st.run_part()  # warm-up: imports, compiled kernels
+        t_prev = time.perf_counter()
+
+        def lap(_record: object) -> None:
+            nonlocal t_prev
+            now = time.perf_counter()
+            direct.append(now - t_prev)
+            t_prev = now
+
+        st.run(parts, on_part=lap)
     ui: list[float] = []
-    with live_server(station_config(folder / "ui")) as (url, _app):
+    config = station_config(folder / "ui", report_in_process=False)
+    with live_server(config) as (url, _app):
         http = httpx.Client(base_url=url, timeout=600)
         http.post("/api/inspect", json={})  # warm-up
         stamps: list[float] = []
@@ -215,7 +222,7 @@ def cycle_times(parts: int, folder: Path) -> list[str]:
         http.close()
     overhead = 100 * (statistics.median(ui) / statistics.median(direct) - 1)
     return [
-        _row("per part, the loop called directly", [1000 * v for v in direct]),
+        _row("per part, `lumiform run`'s loop (Station.run)", [1000 * v for v in direct]),
         _row("per part, run started from the UI", [1000 * v for v in ui]),
         f"overhead of the UI (medians): {overhead:+.1f} % (target <= 10 %)",
     ]

@@ -113,8 +113,8 @@ class CameraSection(_Section, _Intrinsics):
 
     rms_px: Annotated[float, Field(ge=0)]
     views: Annotated[int, Field(ge=1)] = 1
-    view_names: list[str] = []
-    view_rms_px: list[Annotated[float, Field(ge=0)]] = []
+    view_names: list[str] = Field(default_factory=list)
+    view_rms_px: list[Annotated[float, Field(ge=0)]] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _per_view(self) -> CameraSection:

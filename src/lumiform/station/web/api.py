@@ -20,6 +20,7 @@ at ``/api/openapi.json`` (browsable at ``/api/docs``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import AsyncIterator, Callable
 from typing import Annotated, Any, Literal
 
@@ -415,18 +416,31 @@ async def _stream(
     yield b"retry: 2000\n\n"
     sent = 0
     events = station.hub.subscribe(after=after)
+    # one pending read, kept across keep-alives: cancelling a read (asyncio.wait_for)
+    # would close the subscription, and the next read would end the stream
+    pending: asyncio.Future[Any] | None = None
     try:
         while max_events is None or sent < max_events:
-            try:
-                event = await asyncio.wait_for(anext(events), timeout=15.0)
-            except TimeoutError:
+            if pending is None:
+                pending = asyncio.ensure_future(anext(events))
+            done, _ = await asyncio.wait({pending}, timeout=15.0)
+            if not done:
                 if await request.is_disconnected():
                     break
                 yield b": keep-alive\n\n"
                 continue
+            read, pending = pending, None
+            try:
+                event = read.result()
+            except StopAsyncIteration:  # the hub closed (the server stops)
+                break
             yield event.sse()
             sent += 1
     finally:
+        if pending is not None:
+            pending.cancel()
+            with contextlib.suppress(asyncio.CancelledError, StopAsyncIteration):
+                await pending
         await events.aclose()
 
 

@@ -29,7 +29,12 @@ window.LFPictures = (function () {
 
   function label(svg, x, y, text) {
     const size = svg.viewBox.baseVal.width / 45;  /* about 12 px on a 540 px picture */
-    const t = svgEl("text", { x: x + size / 4, y: -y - size / 4, "font-size": size,
+    /* labels at one corner (a measurement and a rule on one region) stack upwards */
+    const key = x.toFixed(2) + "," + y.toFixed(2);
+    svg.lfLabels = svg.lfLabels || {};
+    const n = svg.lfLabels[key] || 0;
+    svg.lfLabels[key] = n + 1;
+    const t = svgEl("text", { x: x + size / 4, y: -y - size / 4 - n * size * 1.1, "font-size": size,
       "stroke-width": size / 6 });
     t.textContent = text;
     svg.appendChild(t);
