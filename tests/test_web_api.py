@@ -109,7 +109,6 @@ def test_parts_through_the_api_are_the_lines_parts(tmp_path):
             "reconstruct_s",
             "inspect_s",
             "store_s",
-            "pictures_s",
             "cycle_s",
         }
         assert bad["published"] >= bad["verdict_at"]

@@ -61,8 +61,15 @@ def serve(
     max_upload_mb: Annotated[
         float, typer.Option(help="Largest request body accepted, MB.")
     ] = 64.0,
+    report: Annotated[
+        str,
+        typer.Option(help="Which parts get an HTML report: all, fail (the NG parts) or none."),
+    ] = "fail",
 ) -> None:
     """Serve the station's web pages and HTTP API (Run, Live, Teach, Calibrate, Results).
+
+    With no --rig and --recipe the station is the built-in simulated one, made
+    (calibrated and taught) in <data>/station on the first start.
 
     On 127.0.0.1 (the default) no token is asked. On any other address every
     request needs the operator or engineer token: the first such start makes
@@ -79,6 +86,8 @@ def serve(
         recipe_file=recipe,
         store=store,
         max_upload_bytes=int(max_upload_mb * 1024 * 1024),
+        report=report,
+        progress=lambda line: err_console.print(f"  {line}", highlight=False, markup=False),
     ).prepare()
     if config.auth_required:
         tokens = auth.TokenFile(config.data_dir)

@@ -398,6 +398,7 @@ def result_picture(
 
     with station.store(readonly=True) as store:
         row = _row(store, row_id)
+    station.wait_pictures(row.id)  # a part just pushed: its pictures are being written
     try:
         data = station.folder.read_bytes(f"{preview_dir(row.id)}/{name}", max_bytes=64 << 20)
     except InputError:

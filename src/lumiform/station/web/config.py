@@ -96,7 +96,7 @@ class ServeConfig:
     auth: bool | None = None
     session_idle_s: float = 8 * 3600.0
     keep_maps: int = 60
-    report: str = "all"
+    report: str = "fail"
     report_in_process: bool = False
     seed: int = 0
     progress: Any = None

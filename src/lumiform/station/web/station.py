@@ -9,10 +9,10 @@ the rig's calibrations, reconstruct, inspect, record with its traceability,
 report off the critical path). The web adds what a page needs around it:
 
 * once a part is recorded (:meth:`~lumiform.station.Station.run_part`'s
-  ``on_stored``), its height and deviation pictures and their outlines
-  (:mod:`.pictures`) are written and its verdict is pushed to the event
-  stream; the height map is kept (``maps/<id>.tiff``) for teaching and
-  previews, off the critical path;
+  ``on_stored``), its verdict is pushed to the event stream; then, off the
+  critical path, its height and deviation pictures and their outlines
+  (:mod:`.pictures`) are written (a request for them waits until they are)
+  and its height map is kept (``maps/<id>.tiff``) for teaching and previews;
 * a run loop (Start/Stop, a count or until stopped, the next part's id typed
   at the station) in which every part is one ``run_part``;
 * teaching (:mod:`lumiform.station.teach`: golden model and starter recipe
@@ -38,7 +38,7 @@ import shutil
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -225,8 +225,10 @@ class WebStation:
         self.audit = audit
         self.rig_file, self.recipe_path = _station_files(config, self.folder)
         self.simulated = load_rig(self.rig_file).camera.get("backend") == "simulated"
-        self._worker = ThreadPoolExecutor(1, thread_name_prefix="lumiform-station")
-        self._aux: ThreadPoolExecutor | None = None  # kept maps, made on first use
+        self._worker: ThreadPoolExecutor | None = None  # made on first use, again after close
+        self._worker_lock = threading.Lock()
+        self._aux: ThreadPoolExecutor | None = None  # pictures and kept maps, on first use
+        self._pictures_pending: dict[int, threading.Event] = {}
         self._busy = threading.Lock()  # the rig: one part, run or live frame at a time
         self._state_lock = threading.Lock()
         self.run = RunState()
@@ -240,14 +242,24 @@ class WebStation:
         try:
             self._call(self._open)
         except BaseException:
-            self._worker.shutdown(wait=False)
+            self.close()
             raise
 
     # ------------------------------------------------------------------ the Station
 
+    def _submit(self, fn: Callable[..., _T], /, *args: Any, **kwargs: Any) -> Future[_T]:
+        """Run `fn` on the station's worker thread (the station opened again after a close)."""
+        with self._worker_lock:
+            if self._worker is None:
+                self._worker = ThreadPoolExecutor(1, thread_name_prefix="lumiform-station")
+            worker = self._worker
+        if self._station is None and fn != self._open:
+            worker.submit(self._open).result()
+        return worker.submit(fn, *args, **kwargs)
+
     def _call(self, fn: Callable[..., _T], /, *args: Any, **kwargs: Any) -> _T:
         """Run `fn` on the station's worker thread and wait for it."""
-        return self._worker.submit(fn, *args, **kwargs).result()
+        return self._submit(fn, *args, **kwargs).result()
 
     def _open(self) -> None:
         """(worker) Open the :class:`lumiform.station.Station` on the current files."""
@@ -291,10 +303,15 @@ class WebStation:
             aux, self._aux = self._aux, None
         if aux is not None:
             aux.shutdown(wait=True)
-        if self._station is not None:
-            with contextlib.suppress(Exception):
-                self._call(self._station.close)
-        self._worker.shutdown(wait=True)
+        with self._worker_lock:
+            worker, self._worker = self._worker, None
+        if worker is not None:
+            station, self._station = self._station, None
+            if station is not None:
+                with contextlib.suppress(Exception):
+                    worker.submit(station.close).result()
+            worker.shutdown(wait=True)
+        self._loop_future = None
 
     # ------------------------------------------------------------------ status
 
@@ -461,26 +478,78 @@ class WebStation:
         def stored(record: Any, result: InspectionResult, hm: HeightMap) -> None:
             t = record.timings
             verdict_at = started + t["capture_s"] + t["reconstruct_s"] + t["inspect_s"]
-            t0 = time.perf_counter()
-            self._write_pictures(record.row_id, result, hm)
             with self.store(readonly=True) as store:
                 row = store.get(record.row_id)
             summary = part_summary(row, folder=self.folder)
-            timings = {**t, "pictures_s": round(time.perf_counter() - t0, 4)}
-            summary.update(timings=timings, verdict_at=verdict_at, truth=record.truth)
+            base = f"/api/results/{row.id}/pictures"
+            summary.update(
+                timings=dict(t),
+                verdict_at=verdict_at,
+                truth=record.truth,
+                pictures={
+                    "height": f"{base}/height.png",
+                    "deviation": None if result.comparison is None else f"{base}/deviation.png",
+                    "overlay": f"{base}/overlay.json",
+                },
+            )
+            # pictures and the kept map off the critical path; a request for a picture
+            # waits for them (wait_pictures)
+            done = threading.Event()
+            with self._state_lock:
+                self._pictures_pending[row.id] = done
             pushed.update(self.hub.publish("verdict", summary).data)
-            self._keep_map(record.row_id, hm)
+            self._background(self._pictures_and_map, row.id, result, hm, station.recipe, done)
 
         record = station.run_part(index=index, part_id=pid, run_id=run_id, on_stored=stored)
         return {**pushed, "timings": {**pushed["timings"], **record.timings}}
 
-    def _write_pictures(self, row_id: int, result: InspectionResult, hm: HeightMap) -> None:
+    def _background(self, fn: Callable[..., Any], /, *args: Any) -> None:
+        with self._state_lock:
+            if self._aux is None:
+                self._aux = ThreadPoolExecutor(1, thread_name_prefix="lumiform-pictures")
+            aux = self._aux
+        aux.submit(fn, *args)
+
+    def _pictures_and_map(
+        self,
+        row_id: int,
+        result: InspectionResult,
+        hm: HeightMap,
+        recipe: Recipe,
+        done: threading.Event,
+    ) -> None:
+        try:
+            self._write_pictures(row_id, result, hm, recipe)
+            self._write_map(row_id, hm)
+        except (InputError, OSError, ValueError):  # pictures are a convenience: none then
+            pass
+        finally:
+            done.set()
+            with self._state_lock:
+                self._pictures_pending.pop(row_id, None)
+
+    def wait_pictures(self, row_id: int | None = None, timeout_s: float = 30.0) -> None:
+        """Wait until the pictures and map of a part just recorded are written.
+
+        At once if they are; `row_id` None: of every part in progress.
+        """
+        with self._state_lock:
+            if row_id is None:
+                pending = list(self._pictures_pending.values())
+            else:
+                one = self._pictures_pending.get(int(row_id))
+                pending = [] if one is None else [one]
+        deadline = time.monotonic() + timeout_s
+        for done in pending:
+            done.wait(max(0.0, deadline - time.monotonic()))
+
+    def _write_pictures(
+        self, row_id: int, result: InspectionResult, hm: HeightMap, recipe: Recipe
+    ) -> None:
         from lumiform.io import atomic_folder
         from lumiform.station.web.pictures import map_png, overlay
 
-        threshold = next(
-            (r.threshold_mm for r in self.recipe.defect_rules if r.threshold_mm), None
-        )
+        threshold = next((r.threshold_mm for r in recipe.defect_rules if r.threshold_mm), None)
         target = self.folder.root / preview_dir(row_id)
         with atomic_folder(target, overwrite=True) as tmp:
             (tmp / "height.png").write_bytes(map_png(np.asarray(hm.z_mm), kind="height"))
@@ -493,18 +562,11 @@ class WebStation:
                         threshold_mm=threshold,
                     )
                 )
-            geometry = overlay(result, hm, self.recipe)
+            geometry = overlay(result, hm, recipe)
             (tmp / "overlay.json").write_text(json.dumps(geometry), encoding="utf-8")
 
-    def _keep_map(self, row_id: int, hm: HeightMap) -> None:
-        """Keep the part's height map (``maps/<id>.tiff``) off the critical path."""
-        with self._state_lock:
-            if self._aux is None:
-                self._aux = ThreadPoolExecutor(1, thread_name_prefix="lumiform-maps")
-            aux = self._aux
-        aux.submit(self._write_map, row_id, hm)
-
     def _write_map(self, row_id: int, hm: HeightMap) -> None:
+        """Keep the part's height map (``maps/<id>.tiff``, the newest `keep_maps`)."""
         from lumiform.io import write_heightmap_tiff
 
         folder = self.folder.root / "maps"
@@ -539,6 +601,7 @@ class WebStation:
 
     def teach_parts(self, limit: int = 50) -> list[tuple[dict[str, Any], Path]]:
         """The newest stored parts whose height maps are kept, newest first."""
+        self.wait_pictures()  # the parts just recorded too
         with self.store(readonly=True) as store:
             rows = store.query(newest_first=True, limit=max(limit * 4, 50))
         out = []
@@ -661,6 +724,8 @@ class WebStation:
         from lumiform.station import teach
 
         unique = list(dict.fromkeys(int(i) for i in ids))
+        for i in unique:
+            self.wait_pictures(i)
         maps = [self.kept_map(i) for i in unique]
         missing = [i for i, m in zip(unique, maps, strict=True) if m is None]
         if missing:
@@ -726,7 +791,7 @@ class WebStation:
                 started_by=who,
                 run_id=_new_run_id(),
             )
-            self._loop_future = self._worker.submit(self._loop, who)
+            self._loop_future = self._submit(self._loop, who)
         self.hub.publish("run", self.run.as_dict())
         return self.run.as_dict()
 
