@@ -8,7 +8,7 @@ Three measurements, printed as tables:
    (Debian's Chromium driven by Playwright) on the Run page; parts run on the
    simulated station. For each part: from the moment its verdict was reached
    (``verdict_at``, after the inspection) and from the moment it was pushed
-   (``published``, after its record and pictures) to the moment the page's
+   (``published``, once it is recorded) to the moment the page's
    DOM shows it (the page's clock; the same machine). Target: within 300 ms.
 2. **API latency over stored records.** A results store filled with
    `records` results (real inspection results, varied part ids, times and
@@ -94,7 +94,7 @@ def verdict_to_page(parts: int, folder: Path) -> list[str]:
     since_push = [s["latency_ms"] for s in shown]
     return [
         _row("verdict reached → shown on the Run page", since_verdict),
-        _row("pushed (record + pictures done) → shown", since_push),
+        _row("pushed (once recorded) → shown", since_push),
     ]
 
 
