@@ -42,6 +42,8 @@ The format (every key but ``name`` optional)::
     tol_plus = 0.1              # or tol = 0.1 for ±; or min = … / max = …
     tol_minus = 0.1
     region_mm = [-10, -10, 10, 10]   # x0, y0, x1, y1 (tools that take a region)
+    # or polygon_mm = [[x, y], [x, y], [x, y], …]: a polygon of >= 3 corners instead
+    # tool "profile_height" (the profile's peak-to-valley) takes line_mm = [x0, y0, x1, y1]
     # areal tools (Sa … Vvv) may name the ISO 25178 operators applied to the region:
     # form = "plane" | "poly:N" | "sphere" | "cylinder" | "none", s_filter_um = 2.5,
     # l_filter_mm = 0.8, robust = false, edge_mm = 0.8
@@ -55,7 +57,7 @@ The format (every key but ``name`` optional)::
     min_depth_mm = 0.05
     min_volume_mm3 = 0.0
     max_count = 0               # more matching defects than this: FAIL
-    region_mm = [-25, -25, 25, 25]
+    region_mm = [-25, -25, 25, 25]   # or polygon_mm = [[x, y], …] (by the defect's centroid)
     guard_band = 2.0            # a defect within 2 uncertainties below the limits counts
 """
 
@@ -83,8 +85,9 @@ __all__ = [
 MODALITIES = ("photometric_stereo", "color_ring", "structured_light")
 
 #: Measurement tools by name: ``(unit, needs)`` where ``needs`` is "" or
-#: "region" (region_mm allowed), "regions" (region_mm and reference_region_mm
-#: required) or "reference" (needs a golden reference).
+#: "region" (region_mm or polygon_mm allowed), "regions" (region_mm and
+#: reference_region_mm required), "line" (line_mm required) or "reference"
+#: (needs a golden reference).
 TOOLS: dict[str, tuple[str, str]] = {
     "width": ("mm", ""),
     "length": ("mm", ""),
@@ -111,6 +114,7 @@ TOOLS: dict[str, tuple[str, str]] = {
     "volume_above": ("mm3", ""),
     "volume_below": ("mm3", ""),
     "step_height": ("mm", "regions"),
+    "profile_height": ("mm", "line"),
     "max_deviation": ("mm", "reference"),
     "min_deviation": ("mm", "reference"),
     "rms_deviation": ("mm", "reference"),
@@ -144,6 +148,8 @@ _MEASUREMENT_KEYS = {
     "max",
     "region_mm",
     "reference_region_mm",
+    "polygon_mm",
+    "line_mm",
     "form",
     "s_filter_um",
     "l_filter_mm",
@@ -164,9 +170,12 @@ _RULE_KEYS = {
     "max_count",
     "region_mm",
     "guard_band",
+    "polygon_mm",
 }
 
 Region = tuple[float, float, float, float]
+#: A polygon's corners ``((x, y), …)`` in mm, at least three.
+Polygon = tuple[tuple[float, float], ...]
 
 
 @dataclass(frozen=True)
@@ -238,6 +247,8 @@ class MeasurementSpec:
     nominal: float | None = None
     region_mm: Region | None = None
     reference_region_mm: Region | None = None
+    polygon_mm: Polygon | None = None
+    line_mm: Region | None = None
     form: str | None = None
     s_filter_um: float | None = None
     l_filter_mm: float | None = None
@@ -283,6 +294,7 @@ class DefectRule:
     max_count: int = 0
     region_mm: Region | None = None
     guard_band: float = DEFAULT_GUARD_BAND
+    polygon_mm: Polygon | None = None
 
 
 @dataclass(frozen=True)
@@ -346,6 +358,15 @@ class Recipe:
         def num(v: float | None) -> float | None:
             return None if v is None else float(v)
 
+        def shapes(item: Any) -> dict[str, Any]:
+            # only when given, so the hashes of earlier recipes do not change
+            out: dict[str, Any] = {}
+            if getattr(item, "polygon_mm", None) is not None:
+                out["polygon_mm"] = [[float(x), float(y)] for x, y in item.polygon_mm]
+            if getattr(item, "line_mm", None) is not None:
+                out["line_mm"] = region(item.line_mm)
+            return out
+
         ref = self.reference
         # [rig] only when given, so the hashes of earlier recipes do not change
         rig = {} if self.rig is None else {"rig": self.rig.to_dict()}
@@ -383,6 +404,7 @@ class Recipe:
                     "upper": num(m.upper),
                     "region_mm": region(m.region_mm),
                     "reference_region_mm": region(m.reference_region_mm),
+                    **shapes(m),
                     # operators only when named, so recipes without them keep their hash
                     **(
                         {
@@ -410,6 +432,7 @@ class Recipe:
                     "max_count": int(r.max_count),
                     "region_mm": region(r.region_mm),
                     "guard_band": float(r.guard_band),
+                    **shapes(r),
                 }
                 for r in self.defect_rules
             ],

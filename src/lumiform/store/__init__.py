@@ -35,6 +35,7 @@ if TYPE_CHECKING:  # loaded on first use (lumiform._lazy), seen by the import gr
         open_store,
     )
     from .export import (
+        results_csv_text,
         write_results_csv,
     )
     from .files import (
@@ -78,6 +79,7 @@ __all__ = [
     "read_result",
     "reference_for",
     "result_json",
+    "results_csv_text",
     "sql",
     "sqlite",
     "write_golden_model",
