@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, Strict, model_validator
 
+from lumiform._grid import inside_polygon
 from lumiform._schema import (
     FileModel,
     NonNegative,
@@ -41,6 +42,7 @@ __all__ = [
     "RESULT_FORMAT",
     "InspectionResult",
     "Judgement",
+    "counts_defect",
     "judge",
     "rejudge",
     "take_measurements",
@@ -263,6 +265,19 @@ class _ResultFile(FileModel):
         return self
 
 
+def _polygon_crop(hm: HeightMap, polygon: Sequence[tuple[float, float]]) -> HeightMap:
+    """The map cropped to the polygon's bounding box, NaN outside the polygon."""
+    from lumiform.measure import crop
+
+    xs = [p[0] for p in polygon]
+    ys = [p[1] for p in polygon]
+    box = crop(hm, x_mm=(min(xs), max(xs)), y_mm=(min(ys), max(ys)))
+    x, y = box.coordinates_mm()  # centred on the box: back to the map's coordinates
+    cx, cy = box.meta["crop"]["centre_mm"]
+    inside = inside_polygon(x + cx, y + cy, polygon)
+    return box.with_z(np.where(inside, box.z_mm, np.nan))
+
+
 def _region_mask(hm: HeightMap, region: tuple[float, float, float, float]) -> np.ndarray:
     x, y = hm.coordinates_mm()
     x0, y0, x1, y1 = region
@@ -285,6 +300,7 @@ def _measure_one(
         areal_step_height,
         crop,
         flatness,
+        line_profile,
         part_dimensions,
         scale_limited,
         volume,
@@ -301,6 +317,16 @@ def _measure_one(
     if spec.region_mm is not None and spec.tool != "step_height":
         x0, y0, x1, y1 = spec.region_mm
         region_hm = crop(hm, x_mm=(x0, x1), y_mm=(y0, y1))
+    if spec.polygon_mm is not None:
+        region_hm = _polygon_crop(hm, spec.polygon_mm)
+    if tool == "profile_height":
+        assert spec.line_mm is not None  # the recipe requires it
+        x0, y0, x1, y1 = spec.line_mm
+        z = line_profile(hm, (x0, y0), (x1, y1)).z_mm
+        z = z[np.isfinite(z)]
+        if z.size < 2:
+            raise InputError(f"measurement {spec.name!r}: no valid height along its line.")
+        return float(z.max() - z.min())
     if tool == "flatness":
         return float(flatness(region_hm).flatness_mm)
     if tool in AREAL_TOOLS:
@@ -377,6 +403,16 @@ def _judge_measurement(spec: MeasurementSpec, value: float | None) -> Judgement:
     return Judgement(spec.name, "measurement", passed, reason, value, lo, hi, unit)
 
 
+def counts_defect(rule: DefectRule, defect: Defect, /) -> bool:
+    """Whether `rule` counts `defect`.
+
+    It does when the defect was found with the rule's thresholds, is of its
+    kinds, lies in its region (by the centroid) and has at least its minimum
+    area, depth and volume.
+    """
+    return _matches(rule, defect)
+
+
 def _matches(rule: DefectRule, d: Defect) -> bool:
     if d.threshold_mm != rule.threshold_mm or d.threshold_sigma != rule.threshold_sigma:
         return False
@@ -386,6 +422,10 @@ def _matches(rule: DefectRule, d: Defect) -> bool:
         x0, y0, x1, y1 = rule.region_mm
         cx, cy = d.centroid_mm
         if not (x0 <= cx <= x1 and y0 <= cy <= y1):
+            return False
+    if rule.polygon_mm is not None:
+        cx, cy = d.centroid_mm
+        if not inside_polygon(np.array(cx), np.array(cy), rule.polygon_mm):
             return False
     # the guard band (ISO 14253-1): a defect counts unless its measurement shows it
     # smaller than the limits by more than `guard_band` standard uncertainties

@@ -91,6 +91,17 @@ class CameraSection(_Section, _Intrinsics):
 
     rms_px: NonNegative
     views: PositiveWhole = 1
+    view_names: list[Text] = Field(default_factory=list)
+    view_rms_px: list[NonNegative] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _per_view(self) -> CameraSection:
+        if len(self.view_names) != len(self.view_rms_px):
+            raise ValueError(
+                f"view_names ({len(self.view_names)}) and view_rms_px "
+                f"({len(self.view_rms_px)}) must list the same views"
+            )
+        return self
 
 
 class ReferencePlaneSection(_Section):
