@@ -192,6 +192,8 @@ def test_read_stl_names_the_extra_when_numpy_stl_is_missing(tmp_path, monkeypatc
 # ------------------------------------------------------------------ recipes
 
 
+_HEIGHT = '[[measurement]]\nname = "h"\ntool = "height"\nnominal = 1\ntol = 0.1\n'
+
 RECIPE = """name = "cad-part"
 [reference]
 {ref}
@@ -263,7 +265,7 @@ def _write_triangles(path, tri):
 
 def test_reference_for_other_references_and_a_model_off_the_map(tmp_path):
     hm = _truth_map(BOX)
-    assert reference_for(parse_recipe('name = "p"\n'), hm) is None
+    assert reference_for(parse_recipe('name = "p"\n' + _HEIGHT), hm) is None
     (tmp_path / "g.tiff").write_bytes(b"")  # read_reference's own checks still apply
     (tmp_path / "r.toml").write_text(RECIPE.format(ref='heightmap = "g.tiff"'))
     with pytest.raises(InputError):

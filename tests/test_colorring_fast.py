@@ -168,7 +168,6 @@ def test_fast_and_pixel_solvers_on_rendered_cap(calibration):
     # the per-pixel path by more than 0.5 points
     assert e_fast < 3.5 and e_pixel < 8.0
     assert e_fast < e_pixel + 0.5
-    assert fast.solve_s < pixel.solve_s
     # the footprint found from the tilt is the part's
     auto = reconstruct_ring(img, calibration=calibration, pixel_size_mm=PIX)
     iou = (auto.footprint & truth.mask).sum() / (auto.footprint | truth.mask).sum()

@@ -30,7 +30,7 @@ def test_demo_inspection_writes_reports_and_store_and_prints_the_table(tmp_path,
     for p in parts:
         assert (out / p["heightmap"]).is_file() and (out / p["result"]).is_file()
         page = (out / p["report"]).read_text(encoding="utf-8")
-        assert f'id="verdict">{p["verdict"]}<' in page and "* plotly.js v" in page
+        assert f'id="verdict">{p["verdict"]}<' in page and 'id="lf-plotly-gz"' in page
         figs = out / p["report"].replace(".html", "_figures")
         names = sorted(f.name for f in figs.iterdir())
         assert names[:2] == ["deviation.png", "height.png"]

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from lumiform.cli._app import app, err_console, out_console
+from lumiform.cli._vocabulary import example
 from lumiform.errors import InputError
 
 
@@ -25,7 +26,13 @@ def _web_modules():
     return uvicorn, web_app, auth, config
 
 
-@app.command("serve")
+@app.command(
+    "serve",
+    epilog=example(
+        "lumiform serve   # the built-in simulated station on http://127.0.0.1:8080",
+        "lumiform serve --rig rig.toml --recipe part.toml --host 0.0.0.0 --port 8080",
+    ),
+)
 def serve(
     rig: Annotated[
         Path | None, typer.Option("--rig", help="Rig file (default: the simulated station).")

@@ -70,7 +70,8 @@ def check_rig(
     Examples
     --------
     >>> from lumiform.inspect import parse_recipe
-    >>> r = parse_recipe('name = "p"\n[rig]\nmodality = "photometric_stereo"\n')
+    >>> r = parse_recipe('name = "p"\n[rig]\nmodality = "photometric_stereo"\n'
+    ...                  '[[measurement]]\nname = "h"\ntool = "height"\nnominal = 25\ntol = 0.1\n')
     >>> check_rig(r, {"modality": "photometric_stereo"})
     {'modality': 'ok'}
     >>> check_rig(r, {"modality": "structured_light"})

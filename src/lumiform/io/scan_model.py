@@ -184,12 +184,23 @@ class ChromeSphereTable(FileModel):
     """``[calibration.chrome_sphere]``: the calibration sphere's radius (mm)."""
 
     radius_mm: Positive | None = None
+    #: the height of each sphere capture's support above the base, by frame role
+    #: (``chrome_sphere_5 = 20.0``: on a 20 mm spacer), for the near-light calibration
+    support_mm: dict[str, NonNegative] | None = None
+
+
+class FlatTargetTable(FileModel):
+    """``[calibration.flat_target]``: each flat-target capture's height and exposure."""
+
+    height_mm: dict[str, NonNegative] | None = None
+    exposure_scale: dict[str, Positive] | None = None
 
 
 class CalibrationTable(FileModel):
     """``[calibration]``: calibration targets captured with the scan."""
 
     chrome_sphere: ChromeSphereTable | None = None
+    flat_target: FlatTargetTable | None = None
 
 
 #: ``[structured.model]``: the seed's reference-plane model (L, t, d, pixel maps).
